@@ -42,9 +42,9 @@ def _simulate_parser(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(run=_simulate)
 
 
-def _default_out_dir(condition: str) -> Path:
+def default_out_dir(name: str) -> Path:
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-    base = Path("runs") / f"{stamp}-{condition}"
+    base = Path("runs") / f"{stamp}-{name}"
     out, n = base, 1
     while out.exists():
         n += 1
@@ -71,7 +71,7 @@ def _simulate(args: argparse.Namespace) -> int:
         # From behind the user's left shoulder, looking over the table.
         meshcat.SetCameraPose(np.array([-0.6, 0.9, 0.8]), np.array([0.5, 0.0, 0.1]))
         print(f"Meshcat: {meshcat.web_url()}", flush=True)
-    out = args.out or _default_out_dir(args.condition)
+    out = args.out or default_out_dir(args.condition)
     out.mkdir(parents=True, exist_ok=True)
     try:
         result = run_trial(scenario, args.condition, meshcat, args.realtime,
@@ -99,6 +99,9 @@ def make_parser() -> argparse.ArgumentParser:
     from drake_sa.bench import add_bench_parser
 
     add_bench_parser(subparsers)
+    from drake_sa.study_cli import add_study_parser
+
+    add_study_parser(subparsers)
     return parser
 
 

@@ -46,6 +46,9 @@ class LayoutConfig:
     region_max: typing.List[float] = dataclasses.field(default_factory=lambda: [0.65, 0.30])
     #: Smallest gap between two objects' footprints [m].
     min_gap: float = 0.05
+    #: The layout's own seed; None draws it from the scenario's ``seed``. A study sets it per
+    #: scene, so one layout meets many users (whose noise follows the scenario's seed).
+    seed: typing.Optional[int] = None
 
 
 @dataclasses.dataclass

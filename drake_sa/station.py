@@ -126,11 +126,16 @@ def object_geometry(plant: MultibodyPlant, scene_graph: SceneGraph,
 MAX_LAYOUT_ATTEMPTS = 20
 
 
+def layout_seed(scenario: Scenario) -> int:
+    """The seed the object layout is drawn from: its own, else the scenario's."""
+    return scenario.seed if scenario.layout.seed is None else scenario.layout.seed
+
+
 def _randomize_layout(plant: MultibodyPlant, scene_graph: SceneGraph, scenario: Scenario,
                       instances: list[ModelInstanceIndex], attempt: int) -> None:
     """Resamples the goal objects' poses from the scenario's seed (upright, no overlaps)."""
     geometries = [object_geometry(plant, scene_graph, i) for i in instances]
-    rng = random_stream(scenario.seed, f"layout/{attempt}")
+    rng = random_stream(layout_seed(scenario), f"layout/{attempt}")
     layout = scenario.layout
     try:
         xy, yaw = sample_layout(rng, np.array([g.footprint_radius for g in geometries]),
@@ -296,7 +301,8 @@ def _draw_reachable_layout(plant: MultibodyPlant, scene_graph: SceneGraph, scena
         try:
             return make_goals(plant.CreateDefaultContext())
         except UnreachableGoal as e:
-            _log.info("layout %d of seed %d: %s; drawing another", attempt, scenario.seed, e)
+            _log.info("layout %d of seed %d: %s; drawing another", attempt,
+                      layout_seed(scenario), e)
     raise ScenarioError(f"layout: no reachable layout in {MAX_LAYOUT_ATTEMPTS} draws for this "
                         "seed; enlarge or move layout.region_min/max")
 
