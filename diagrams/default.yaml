@@ -54,6 +54,14 @@ directives:
     file: package://drake_sa_models/scene/objects/cup.sdf
     default_free_body_pose:
       body: {translation: [0.57, -0.10, 0.0]}
+- add_model:
+    name: floor
+    file: package://drake_sa_models/scene/floor.sdf
+- add_weld:
+    parent: world
+    child: floor::body
+    X_PC:
+      translation: [0.0, 0.0, -0.74]
 goals:
 - {object: jar}
 - {object: phone}

@@ -40,7 +40,7 @@ def run_trial(scenario: Scenario, condition: str = "teleop", meshcat: Meshcat | 
     station.initialize(context)
     station_context = station.diagram.GetMyContextFromRoot(context)
     X_WE_port = station.diagram.GetOutputPort("X_WE")
-    state_port = station.diagram.GetOutputPort("robot_state")
+    plant_context = station.plant.GetMyContextFromRoot(context)
     user_system = trial.diagram.GetSubsystemByName("user")
     user_context = user_system.GetMyContextFromRoot(context)
     # The user's goal of the moment: it differs from the initial one after a change of mind. A
@@ -54,8 +54,8 @@ def run_trial(scenario: Scenario, condition: str = "teleop", meshcat: Meshcat | 
     outcome = {"success_time": None, "diverged": False}
 
     def monitor(root_context: Context) -> EventStatus:
-        state = state_port.Eval(station_context)
-        if not np.all(np.isfinite(state)):
+        # Every body, not only the arm: an object knocked into a spin can blow up alone.
+        if not np.all(np.isfinite(station.plant.GetPositionsAndVelocities(plant_context))):
             outcome["diverged"] = True
             return EventStatus.ReachedTermination(trial.diagram, "the simulation went NaN")
         X_WE = X_WE_port.Eval(station_context)

@@ -131,6 +131,22 @@ def geometry_boxes(plant: MultibodyPlant, scene_graph: SceneGraph, context: Cont
     return boxes
 
 
+#: The floor reaches behind the camera and under everything, so the comparisons leave it out:
+#: hidden in the page, and not among the boxes that bound "everything".
+FLOOR = "floor"
+
+
+def scene_boxes(plant: MultibodyPlant, scene_graph: SceneGraph, context: Context
+                ) -> list[np.ndarray]:
+    """geometry_boxes of every model but the floor, grown by FAR_PADDING."""
+    boxes = []
+    for i in range(plant.num_model_instances()):
+        instance = ModelInstanceIndex(i)
+        if plant.GetModelInstanceName(instance) != FLOOR:
+            boxes += geometry_boxes(plant, scene_graph, context, instance, FAR_PADDING)
+    return boxes
+
+
 class Camera:
     """Meshcat's camera, read from the page: projects Drake world points to screen pixels."""
 
@@ -236,8 +252,8 @@ def test_live_meshcat_shows_the_robot(browser, tmp_path):
     trial.diagram.ForcedPublish(context)
     plant_context = station.plant.GetMyContextFromRoot(context)
     robot = geometry_boxes(station.plant, station.scene_graph, plant_context, station.robot)
-    everything = geometry_boxes(station.plant, station.scene_graph, plant_context,
-                                padding=FAR_PADDING)
+    everything = scene_boxes(station.plant, station.scene_graph, plant_context)
+    meshcat.SetProperty(f"{PREFIX}/{FLOOR}", "visible", False)
     robot_path = f"{PREFIX}/{station.plant.GetModelInstanceName(station.robot)}"
     # Look at the robot's middle from the front right, a little above it.
     target = np.vstack(robot).mean(axis=0)
@@ -287,12 +303,14 @@ def test_recording_html_shows_the_robot(browser, tmp_path):
     q[:7] = _final_arm_positions(out / "trace.csv")
     plant.SetPositions(plant_context, station.robot, q)
     robot = geometry_boxes(plant, station.scene_graph, plant_context, station.robot)
-    everything = geometry_boxes(plant, station.scene_graph, plant_context, padding=FAR_PADDING)
+    everything = scene_boxes(plant, station.scene_graph, plant_context)
     robot_path = f"{PREFIX}/{plant.GetModelInstanceName(station.robot)}"
 
     browser.navigate(recording.as_uri())
     browser.wait_for(_JS_DEFINED, what="Meshcat's viewer in the page")
     browser.wait_for(_JS_ANIMATION_DONE, what="the recording to play to its end")
+    browser.evaluate(f"viewer.handle_command({{type: 'set_property', path: '{PREFIX}/{FLOOR}', "
+                     "property: 'visible', value: false}), true")
     shots = {"scene": _shoot(browser, tmp_path, "scene", _ready(robot_path, len(robot)),
                              "the robot in the page")}
     camera = Camera(browser.evaluate(_JS_CAMERA), WIDTH, HEIGHT)

@@ -67,10 +67,10 @@ def test_default_scenario_loads_with_its_values():
     # Keys the file leaves out keep the dataclass defaults.
     assert scenario.controller.control_period == 0.025
     assert scenario.user.goal == ""
-    # 8 directives: jar + weld, table + weld, 4 objects.
-    assert len(scenario.directives) == 8
+    # 10 directives: jaco + weld, table + weld, 4 objects, floor + weld.
+    assert len(scenario.directives) == 10
     names = [d.add_model.name for d in scenario.directives if d.add_model]
-    assert names == ["jaco", "table", "jar", "phone", "pitcher", "cup"]
+    assert names == ["jaco", "table", "jar", "phone", "pitcher", "cup", "floor"]
     jaco = scenario.directives[0].add_model
     assert jaco.default_joint_positions["j2s7s300_joint_2"] == [3.441]
 

@@ -9,6 +9,7 @@ import itertools
 import numpy as np
 import pytest
 from pydrake.geometry import Box
+from pydrake.multibody.math import SpatialVelocity
 
 from drake_sa.reachability import ANGLE_TOLERANCE, POSITION_TOLERANCE, solve_target_ik
 from drake_sa.rotations import rotation_angle
@@ -125,7 +126,7 @@ def assert_targets_reachable(station: Station, ee_frame: str):
 
 def test_models_are_in_the_plant(station, scenario):
     plant = station.plant
-    for name in ["jaco", "table", "jar", "phone", "pitcher", "cup"]:
+    for name in ["jaco", "table", "floor", "jar", "phone", "pitcher", "cup"]:
         assert plant.HasModelInstanceNamed(name), name
     assert [g.name for g in station.goals] == ["jar", "phone", "pitcher", "cup"]
     assert plant.GetModelInstanceName(station.robot) == "jaco"
@@ -187,6 +188,44 @@ def test_objects_stand_on_the_table_top(station):
         assert bottom == pytest.approx(top_z, abs=1e-3), goal.name
         assert np.all(g.p_WG[:2] - g.footprint_radius >= lo), goal.name
         assert np.all(g.p_WG[:2] + g.footprint_radius <= hi), goal.name
+
+
+def test_an_object_knocked_off_the_table_comes_to_rest_on_the_floor(station):
+    """Without a floor it falls (and, spinning, eventually blows up): the study saw it once."""
+    from pydrake.math import RigidTransform, RollPitchYaw
+    from pydrake.systems.analysis import Simulator
+
+    simulator = Simulator(station.diagram)
+    context = simulator.get_mutable_context()
+    station.initialize(context)
+    station.diagram.GetInputPort("V_WE_command").FixValue(
+        station.diagram.GetMyContextFromRoot(context), np.zeros(6))
+    plant = station.plant
+    plant_context = plant.GetMyContextFromRoot(context)
+    phone = plant.GetBodyByName("body", plant.GetModelInstanceByName("phone"))
+    # Past the table's far edge (x = 0.95), tumbling as a flung object does.
+    plant.SetFreeBodyPose(plant_context, phone, RigidTransform(RollPitchYaw(0.3, 0.2, 0.0),
+                                                               [1.2, 0.0, 0.1]))
+    plant.SetFreeBodySpatialVelocity(phone, SpatialVelocity(np.array([0.0, 5.0, 30.0]),
+                                                            np.array([1.0, 0.0, 0.0])),
+                                     plant_context)
+    simulator.AdvanceTo(2.0)
+    X_WB = plant.EvalBodyPoseInWorld(plant_context, phone)
+    V_WB = plant.EvalBodySpatialVelocityInWorld(plant_context, phone)
+    # The phone (12 mm thick) lies on the floor 0.74 m below the table top, at rest.
+    assert X_WB.translation()[2] == pytest.approx(-0.74, abs=0.02)
+    assert np.linalg.norm(V_WB.translational()) < 0.05
+    assert np.linalg.norm(V_WB.rotational()) < 0.5
+
+
+def test_the_layout_seed_overrides_the_scenario_seed(scenario):
+    randomized = dataclasses.replace(scenario.layout, randomize=True, seed=5)
+    a = build_station(dataclasses.replace(scenario, seed=1, layout=randomized))
+    b = build_station(dataclasses.replace(scenario, seed=2, layout=randomized))
+    c = build_station(dataclasses.replace(scenario, seed=5, layout=dataclasses.replace(
+        randomized, seed=None)))
+    np.testing.assert_array_equal(xy_of(a), xy_of(b))
+    np.testing.assert_array_equal(xy_of(a), xy_of(c))
 
 
 def test_every_goal_keeps_reachable_targets(station, scenario):

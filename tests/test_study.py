@@ -257,3 +257,20 @@ def test_the_command_line_names_bad_arguments(capsys):
             main(argv)
         assert exit_info.value.code == 2
         assert words in capsys.readouterr().err
+
+
+def test_progress_prints_the_count_and_an_eta_once_per_tenth_when_not_a_terminal():
+    import io
+
+    from drake_sa.study import Progress
+
+    stream = io.StringIO()
+    progress = Progress(20, stream=stream, width=10)
+    for _ in range(20):
+        progress.advance()
+    lines = stream.getvalue().splitlines()
+    assert len(lines) == 11  # the first trial, then every 10%
+    assert lines[0].startswith("study [..........] 1/20 trials,") and "ETA" in lines[0]
+    assert lines[1].startswith("study [#.........] 2/20 trials,")
+    assert lines[-1].startswith("study [##########] 20/20 trials,")
+    assert lines[-1].endswith("ETA 00:00")

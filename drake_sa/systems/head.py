@@ -60,8 +60,10 @@ class HeadPoseSource(LeafSystem):
             instance.set_illustration_properties(MakePhongIllustrationProperties(np.array(rgba)))
             scene_graph.RegisterGeometry(self._source_id, self._frame_id, instance)
         self.DeclareAbstractInputPort("X_WH", Value(RigidTransform()))
+        # Cached on the input alone: SceneGraph pulls the pose at every plant step.
         self.DeclareAbstractOutputPort("geometry_pose", lambda: Value(FramePoseVector()),
-                                       self._calc_geometry_pose)
+                                       self._calc_geometry_pose,
+                                       prerequisites_of_calc={self.all_input_ports_ticket()})
 
     @property
     def source_id(self):

@@ -61,8 +61,9 @@ class SimulatedEyes(LeafSystem):
     * ``goal`` (1, optional): the user's current goal index (JoystickUserModel's ``goal``);
       unconnected, the constructor's. An index that is not an object's keeps the last goal.
 
-    Outputs: ``X_WH`` (RigidTransform) is :func:`~drake_sa.gaze_user.head_pose` at the context
-    time, the world camera's pose (+z forward, +x right, +y down). ``gaze_direction_H`` (3,
+    Outputs: ``X_WH`` (RigidTransform) is :func:`~drake_sa.gaze_user.head_pose` at the state's
+    time (so it moves at the frame rate and holds between frames), the world camera's pose (+z
+    forward, +x right, +y down). ``gaze_direction_H`` (3,
     unit, in H of that same ``X_WH``), ``gaze_confidence`` (1) and ``gaze_label`` (1, the
     :class:`~drake_sa.gaze_user.GazeLabel` as a float) are
     :func:`~drake_sa.gaze_user.gaze_sample` of the state, its noise from
@@ -123,10 +124,12 @@ class SimulatedEyes(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
 
         state_only = {self.xd_ticket()}
+        # The head is sampled with the eyes, at the frame times: SceneGraph pulls X_WH at every
+        # plant step, and a pose that depends on the state alone is cached between frames.
         self.DeclareAbstractOutputPort(
             "X_WH", lambda: AbstractValue.Make(RigidTransform()),
             lambda context, out: out.set_value(RigidTransform(self._head(context))),
-            prerequisites_of_calc={self.time_ticket()})
+            prerequisites_of_calc=state_only)
         self.DeclareVectorOutputPort(
             "gaze_direction_H", 3,
             lambda context, out: out.SetFromVector(self._sample(context)[0]))
@@ -145,7 +148,8 @@ class SimulatedEyes(LeafSystem):
         return GazeState.from_vector(context.get_discrete_state(self._gaze).value())
 
     def _head(self, context: Context) -> np.ndarray:
-        return head_pose(context.get_time(), self._params, seed=self._seed)
+        """The head at the eyes' time (the frame time the state is for)."""
+        return head_pose(self._state(context).t, self._params, seed=self._seed)
 
     def _targets(self, context: Context) -> GazeTargets:
         p_WE = self._X_WE.Eval(context).translation()

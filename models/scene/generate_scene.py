@@ -515,6 +515,23 @@ def table_sdf(table: Table) -> str:
     return to_xml(root)
 
 
+#: The floor: a slab this wide and thick [m], its top face at the model frame; wide
+#: enough to catch an object flung off the table at several m/s.
+#: A box, not a half-space: Drake 1.51 crashed on a <plane> among these models.
+FLOOR = Box(20.0, 20.0, 0.1)
+FLOOR_COLOUR = Rgba(0.55, 0.55, 0.55)
+
+
+def floor_sdf() -> str:
+    """The room's floor, so that nothing knocked off the table falls (and
+    spins) forever."""
+    root, model, link = new_model("floor")
+    slab = Part("floor", FLOOR, (0.0, 0.0, -FLOOR.z / 2))
+    add_visual(link, slab, FLOOR_COLOUR)
+    add_collision(link, slab)
+    return to_xml(root)
+
+
 # ---------------------------------------------------------------------------
 # Marker table (machine-readable).
 # ---------------------------------------------------------------------------
@@ -594,6 +611,11 @@ def readme_intro(table: Table) -> list[str]:
         f" down to z = -{fmt(table.height)} m,",
         f"  {fmt(table_mass(table))} kg. Weld it to the world in the"
         " directives.",
+        "- `floor.sdf`: model `floor`, link `body`: a grey slab"
+        f" {shape_text(FLOOR)} (collision `floor`), its top face",
+        "  at the model frame. Weld it at the table's feet"
+        f" (z = -{fmt(table.height)} m below",
+        "  the top) so that whatever is knocked off the table comes to rest.",
         "- `objects/<name>.sdf`: model `<name>`, link `body`; model frame ="
         " centre of the BOTTOM face,",
         "  so a pose with z = 0 rests on the table top. The main collision"
@@ -711,6 +733,7 @@ def generate(table: Table = TABLE,
         files[f"{stem}.obj"] = marker_obj(marker).encode()
         files[f"{stem}.mtl"] = marker_mtl(marker).encode()
     files["table.sdf"] = table_sdf(table).encode()
+    files["floor.sdf"] = floor_sdf().encode()
     for obj in objects:
         files[f"objects/{obj.name}.sdf"] = object_sdf(obj).encode()
     files["markers.csv"] = marker_table_csv(table, objects).encode()
