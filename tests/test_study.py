@@ -274,3 +274,17 @@ def test_progress_prints_the_count_and_an_eta_once_per_tenth_when_not_a_terminal
     assert lines[1].startswith("study [#.........] 2/20 trials,")
     assert lines[-1].startswith("study [##########] 20/20 trials,")
     assert lines[-1].endswith("ETA 00:00")
+
+
+def test_a_trial_that_raises_is_recorded_not_lost(tmp_path):
+    from drake_sa.study import run_study_trial
+
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("duration: 5.0\nseed: [1\n")
+    result = run_study_trial(StudyConfig(scenario=bad), TrialSpec(0, 1, "shared"))
+    assert result["curve"] is None
+    row = result["row"]
+    assert (row["user"], row["scene"], row["condition"]) == (0, 1, "shared")
+    assert row["error"].startswith("ScenarioError: ") and "bad.yaml" in row["error"]
+    summary = condition_summary([row])
+    assert (summary["trials"], summary["errors"]) == (1, 1) and math.isnan(summary["success_rate"])
