@@ -56,29 +56,40 @@ class Sweep:
         return frozenset(GAZE_CONDITIONS) if self.scope == "gaze" else frozenset(CONDITIONS)
 
 
-def _numeric_fields(cls) -> set[str]:
-    return {f.name for f in dataclasses.fields(cls) if f.type in ("float", float)}
+def _fields_of_type(cls, kind: type) -> set[str]:
+    return {f.name for f in dataclasses.fields(cls) if f.type in (kind.__name__, kind)}
+
+
+_TRUTH = {"0": 0.0, "false": 0.0, "1": 1.0, "true": 1.0}
 
 
 def parse_sweep(text: str) -> Sweep:
-    """``FIELD=V1,V2,...`` → a :class:`Sweep`; ValueError says what is wrong."""
+    """``FIELD=V1,V2,...`` → a :class:`Sweep`; ValueError says what is wrong.
+
+    A number field of the eyes (GazeUserParams) or of the joystick user (UserConfig), or a
+    yes/no field of the joystick user with values 0/1 (false/true), e.g. ``modal=0,1``.
+    """
     field, sep, values_text = text.partition("=")
     field = field.strip()
     if not sep or not field or not values_text.strip():
         raise ValueError(f"'{text}' is not FIELD=V1,V2,...")
-    gaze_fields, user_fields = _numeric_fields(GazeUserParams), _numeric_fields(UserConfig)
+    gaze_fields = _fields_of_type(GazeUserParams, float)
+    user_fields = _fields_of_type(UserConfig, float)
+    flags = _fields_of_type(UserConfig, bool)
     if field in gaze_fields:
         scope = "gaze"
-    elif field in user_fields:
+    elif field in user_fields | flags:
         scope = "user"
     else:
         raise ValueError(f"unknown sweep field '{field}' (the eyes': "
                          f"{', '.join(sorted(gaze_fields))}; the joystick user's: "
-                         f"{', '.join(sorted(user_fields))})")
+                         f"{', '.join(sorted(user_fields | flags))})")
+    items = [v.strip().lower() for v in values_text.split(",")]
     try:
-        values = tuple(float(v) for v in values_text.split(","))
-    except ValueError:
-        raise ValueError(f"sweep values of '{field}' must be numbers: '{values_text}'") from None
+        values = tuple(_TRUTH[v] if field in flags else float(v) for v in items)
+    except (KeyError, ValueError):
+        kind = "0 or 1" if field in flags else "numbers"
+        raise ValueError(f"sweep values of '{field}' must be {kind}: '{values_text}'") from None
     if len(set(values)) != len(values):
         raise ValueError(f"sweep values of '{field}' repeat: '{values_text}'")
     return Sweep(field, scope, values)
@@ -152,7 +163,9 @@ def study_user(config: StudyConfig, base: UserConfig, user: int,
                sweep_value: float | None) -> UserConfig:
     """Participant ``user``: the same draws at every sweep value, around the swept base."""
     if config.sweep is not None and config.sweep.scope == "user" and sweep_value is not None:
-        base = dataclasses.replace(base, **{config.sweep.field: sweep_value})
+        field = config.sweep.field
+        value = bool(sweep_value) if isinstance(getattr(base, field), bool) else sweep_value
+        base = dataclasses.replace(base, **{field: value})
     return sample_user_config(random_stream(config.seed, f"study/user/{user}"), base)
 
 

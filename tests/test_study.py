@@ -29,9 +29,10 @@ def test_sweep_fields_resolve_to_the_eyes_or_the_joystick_user():
                                                         (0.05, 0.15, 0.3, 0.5))
     assert sweep.affects == {"shared_gaze", "gaze_only"}
     assert parse_sweep("rationality=3,10").scope == "user"
+    assert parse_sweep("modal=false, 1").values == (0.0, 1.0)
     for bad, words in [("goal_fixation_share", "FIELD=V1"), ("bogus=1,2", "unknown sweep field"),
                        ("rationality=3,x", "must be numbers"), ("noise=0.1,0.1", "repeat"),
-                       ("modal=1", "unknown sweep field")]:  # a bool is not sweepable
+                       ("modal=2", "must be 0 or 1"), ("kind=1", "unknown sweep field")]:
         with pytest.raises(ValueError, match=words):
             parse_sweep(bad)
 
@@ -84,6 +85,9 @@ def test_a_user_sweep_moves_the_base_and_keeps_each_persons_draws():
     high = trial_scenario(config, TrialSpec(3, 0, "teleop", 20.0), base).user
     assert high.rationality == pytest.approx(10 * low.rationality)  # same log-normal draw
     assert (low.speed, low.noise) == (high.speed, high.noise)
+    modal = StudyConfig(sweep=parse_sweep("modal=0,1"))
+    assert trial_scenario(modal, TrialSpec(3, 0, "teleop", 1.0), base).user.modal is True
+    assert trial_scenario(modal, TrialSpec(3, 0, "teleop", 0.0), base).user.modal is False
 
 
 # --------------------------------------------------------------------------------------------
