@@ -36,6 +36,8 @@ _log = logging.getLogger(__name__)
 DEFAULT_CONDITIONS = ("teleop", "shared", "shared_gaze")
 #: The condition every other one is compared with, pair by pair.
 REFERENCE_CONDITION = "shared"
+#: The fractions of a trial at which accuracy and p(true goal) are reported (metrics.py's).
+ACCURACY_FRACTIONS = ("0.25", "0.5", "0.75")
 #: The per-person parameters written to trials.csv (UserConfig fields).
 USER_PARAMETERS = ("rationality", "speed", "noise", "reaction_time", "pause_rate", "modal")
 
@@ -242,8 +244,12 @@ def run_study_trial(config: StudyConfig, spec: TrialSpec) -> dict:
     row["error"] = ""
     row["warnings"] = " | ".join(warnings.messages)
     header = result.trace_header
+    times = result.trace[:, header.index("t")]
     p_true = result.trace[:, header.index(f"p_{metrics['goal']}")]
-    curve = normalized_curve(result.trace[:, header.index("t")], p_true)
+    # p(true goal) at the fractions accuracy_at uses: 0.25, 0.5, 0.75 of a 5-point grid.
+    for fraction, value in zip(ACCURACY_FRACTIONS, normalized_curve(times, p_true, 5)[1:4]):
+        row[f"p_true_at_{fraction}"] = float(value)
+    curve = normalized_curve(times, p_true)
     return {"row": row, "curve": [float(v) for v in curve]}
 
 

@@ -15,13 +15,12 @@ import numpy as np
 
 from drake_sa import plots
 from drake_sa.seeding import random_stream
-from drake_sa.study import REFERENCE_CONDITION, StudyConfig
+from drake_sa.study import ACCURACY_FRACTIONS, REFERENCE_CONDITION, StudyConfig
 from drake_sa.study_stats import CURVE_POINTS, Interval, bootstrap_interval, describe
 
 #: Continuous metrics summarised per condition (median, IQR) and compared pair by pair.
 CONTINUOUS_METRICS = ("completion_time_s", "active_fraction", "input_integral",
                       "stabilization_fraction")
-ACCURACY_FRACTIONS = ("0.25", "0.5", "0.75")
 #: Metrics compared with the reference condition, pair by pair (success as 0/1).
 PAIRED_METRICS = ("success",) + CONTINUOUS_METRICS
 
@@ -50,6 +49,8 @@ def condition_summary(rows: list[dict]) -> dict:
         summary[metric] = describe([metric_value(r, metric) for r in ok])
     summary["accuracy_at"] = {f: _rate([r[f"accuracy_at_{f}"] for r in ok])
                               for f in ACCURACY_FRACTIONS}
+    summary["p_true_at"] = {f: describe([metric_value(r, f"p_true_at_{f}") for r in ok])
+                            for f in ACCURACY_FRACTIONS}
     summary["p_true_final"] = describe([metric_value(r, "p_true_final") for r in ok])
     if any("goal_fixation_share" in r for r in ok):
         summary["goal_fixation_share"] = describe(
@@ -189,15 +190,18 @@ def summary_markdown(summary: dict) -> str:
         if study["sweep"] is not None:
             lines += [f"## {study['sweep']['field']} = {group['sweep_value']:g}", ""]
         lines += ["| condition | trials | success | completion time [s] | active fraction | "
-                  "input integral [s] | stabilisation fraction | accuracy 25/50/75% |",
-                  "|---|---|---|---|---|---|---|---|"]
+                  "input integral [s] | stabilisation fraction | accuracy 25/50/75% | "
+                  "median p(true goal) 25/50/75% |",
+                  "|---|---|---|---|---|---|---|---|---|"]
         for name, c in group["conditions"].items():
             accuracy = "/".join(_f(c["accuracy_at"][f]) for f in ACCURACY_FRACTIONS)
+            p_true = "/".join(_f(c["p_true_at"][f]["median"]) for f in ACCURACY_FRACTIONS)
             lines.append(f"| {name} | {c['trials']} | {_f(c['success_rate'])} | "
                          f"{_quartiles(c['completion_time_s'])} | "
                          f"{_quartiles(c['active_fraction'])} | "
                          f"{_quartiles(c['input_integral'])} | "
-                         f"{_quartiles(c['stabilization_fraction'])} | {accuracy} |")
+                         f"{_quartiles(c['stabilization_fraction'])} | {accuracy} | "
+                         f"{p_true} |")
         paired = group.get(f"paired_vs_{study['reference']}")
         if paired:
             lines += ["", f"Paired differences, condition − {study['reference']}: mean over "

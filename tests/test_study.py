@@ -192,7 +192,8 @@ def test_a_small_study_writes_every_file_with_one_row_per_trial(small_study):
     assert len(keys) == 18 and len(set(keys)) == 18
     for column in ("success", "completion_time_s", "active_fraction", "input_integral",
                    "stabilization_fraction", "accuracy_at_0.25", "accuracy_at_0.5",
-                   "accuracy_at_0.75", "p_true_final", "user_rationality", "user_speed",
+                   "accuracy_at_0.75", "p_true_at_0.25", "p_true_final", "user_rationality",
+                   "user_speed",
                    "user_noise", "user_reaction_time", "user_pause_rate", "seed", "scene_seed",
                    "goal_fixation_share", "error", "warnings"):
         assert column in rows[0], column
@@ -206,6 +207,9 @@ def test_a_small_study_writes_every_file_with_one_row_per_trial(small_study):
     assert len(curves) == 18
     values = np.array([[float(v) for k, v in c.items() if k[0].isdigit()] for c in curves])
     assert values.shape == (18, 51) and np.all((values >= 0) & (values <= 1))
+    # p(true goal) at half time, in trials.csv, is the curve's middle point.
+    np.testing.assert_allclose([float(r["p_true_at_0.5"]) for r in rows],
+                               [float(c["0.50"]) for c in curves], rtol=1e-5)
     group = summary["groups"][0]
     assert set(group["conditions"]) == {"teleop", "shared", "shared_gaze"}
     assert set(group["paired_vs_shared"]) == {"teleop", "shared_gaze"}
