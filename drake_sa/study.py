@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import concurrent.futures
 import dataclasses
+import hashlib
+import json
 import logging
 import multiprocessing
 import sys
@@ -256,8 +258,9 @@ def run_study_trial(config: StudyConfig, spec: TrialSpec) -> dict:
 class Progress:
     """A one-line progress bar with the trial count and an ETA (plain lines when not a TTY)."""
 
-    def __init__(self, total: int, stream: typing.TextIO = sys.stderr, width: int = 30):
-        self.total, self.stream, self.width = total, stream, width
+    def __init__(self, total: int, stream: typing.TextIO | None = None, width: int = 30):
+        self.total, self.width = total, width
+        self.stream = sys.stderr if stream is None else stream
         self.start = time.perf_counter()
         self.done = 0
         self._last_decile = -1
@@ -286,38 +289,42 @@ def _clock(seconds: float) -> str:
 
 def run_trials(config: StudyConfig, specs: list[TrialSpec], jobs: int = 1,
                backend: str = "local", ray_address: str | None = None,
-               progress: Progress | None = None) -> list[dict]:
+               on_result: typing.Callable[[int, dict], None] | None = None) -> list[dict]:
     """Runs ``specs`` and returns their results in the order of ``specs``.
 
     ``local`` with one job runs in this process; with more, in a pool of ``jobs`` fresh
     (spawned) processes. ``ray`` submits one task per trial to the Ray cluster at
-    ``ray_address`` (None: a local Ray runtime with ``jobs`` CPUs).
+    ``ray_address`` (None: a local Ray runtime with ``jobs`` CPUs). ``on_result(i, result)``
+    is called in this process as each trial finishes, in the order they finish.
     """
     if jobs < 1:
         raise ValueError("jobs must be at least 1")
-    if backend == "ray":
-        return _run_on_ray(config, specs, jobs, ray_address, progress)
-    if backend != "local":
+    if backend not in ("local", "ray"):
         raise ValueError(f"unknown backend '{backend}' (local, ray)")
     results: list[dict | None] = [None] * len(specs)
-    if jobs == 1:
+
+    def finished(i: int, result: dict) -> None:
+        results[i] = result
+        if on_result is not None:
+            on_result(i, result)
+
+    if backend == "ray":
+        _run_on_ray(config, specs, jobs, ray_address, finished)
+    elif jobs == 1:
         for i, spec in enumerate(specs):
-            results[i] = run_study_trial(config, spec)
-            if progress is not None:
-                progress.advance()
-        return results
-    context = multiprocessing.get_context("spawn")  # Drake is not fork-safe once initialised
-    with concurrent.futures.ProcessPoolExecutor(jobs, mp_context=context) as pool:
-        futures = {pool.submit(run_study_trial, config, spec): i for i, spec in enumerate(specs)}
-        for future in concurrent.futures.as_completed(futures):
-            results[futures[future]] = future.result()
-            if progress is not None:
-                progress.advance()
+            finished(i, run_study_trial(config, spec))
+    else:
+        context = multiprocessing.get_context("spawn")  # Drake is not fork-safe once initialised
+        with concurrent.futures.ProcessPoolExecutor(jobs, mp_context=context) as pool:
+            futures = {pool.submit(run_study_trial, config, spec): i
+                       for i, spec in enumerate(specs)}
+            for future in concurrent.futures.as_completed(futures):
+                finished(futures[future], future.result())
     return results
 
 
 def _run_on_ray(config: StudyConfig, specs: list[TrialSpec], jobs: int,
-                ray_address: str | None, progress: Progress | None) -> list[dict]:
+                ray_address: str | None, finished: typing.Callable[[int, dict], None]) -> None:
     try:
         import ray
     except ImportError:
@@ -332,15 +339,55 @@ def _run_on_ray(config: StudyConfig, specs: list[TrialSpec], jobs: int,
         task = ray.remote(num_cpus=1)(run_study_trial)
         refs = [task.remote(config, spec) for spec in specs]
         index = {ref: i for i, ref in enumerate(refs)}
-        results: list[dict | None] = [None] * len(specs)
         pending = list(refs)
         while pending:
             ready, pending = ray.wait(pending, num_returns=1)
             for ref in ready:
-                results[index[ref]] = ray.get(ref)
-                if progress is not None:
-                    progress.advance()
-        return results
+                finished(index[ref], ray.get(ref))
     finally:
         if started:
             ray.shutdown()
+
+
+class TrialJournal:
+    """``trials.jsonl``: each finished trial as one JSON line, written as it finishes.
+
+    A study that is interrupted (a crash, a stopped job, a full disk) keeps every trial it
+    finished, and ``--resume`` runs only the rest. Each line carries the study's key (its
+    configuration and the scenario file's contents), so trials of another study are not mixed in.
+    """
+
+    def __init__(self, path: Path, config: StudyConfig):
+        self.path = path
+        text = Path(config.scenario).read_bytes() if Path(config.scenario).is_file() else b""
+        self.key = f"{config!r} {hashlib.sha256(text).hexdigest()[:16]}"
+
+    def start(self) -> None:
+        """A new journal (an old one is replaced)."""
+        self.path.write_text("")
+
+    def load(self, specs: list[TrialSpec]) -> dict[int, dict]:
+        """The results already journaled for ``specs``, by index; lines that are cut short or
+        belong to another study are skipped, with a warning naming the line."""
+        if not self.path.exists():
+            return {}
+        by_spec = {spec: i for i, spec in enumerate(specs)}
+        done = {}
+        for number, line in enumerate(self.path.read_text().splitlines(), start=1):
+            try:
+                entry = json.loads(line)
+                spec = TrialSpec(**entry["spec"])
+                result = entry["result"]
+            except (ValueError, KeyError, TypeError) as e:
+                _log.warning("%s:%d: skipping an unreadable line (%s)", self.path, number, e)
+                continue
+            if entry.get("study") != self.key or spec not in by_spec:
+                _log.warning("%s:%d: skipping a trial of another study", self.path, number)
+                continue
+            done[by_spec[spec]] = result
+        return done
+
+    def append(self, spec: TrialSpec, result: dict) -> None:
+        line = json.dumps({"study": self.key, "spec": dataclasses.asdict(spec), "result": result})
+        with open(self.path, "a") as f:
+            f.write(line + "\n")

@@ -16,7 +16,7 @@ from pathlib import Path
 from drake_sa.diagram import CONDITIONS
 from drake_sa.scenario import DEFAULT_SCENARIO
 from drake_sa.study import (DEFAULT_CONDITIONS, REFERENCE_CONDITION, Progress, StudyConfig,
-                            parse_sweep, plan_trials, run_trials)
+                            TrialJournal, parse_sweep, plan_trials, run_trials)
 from drake_sa.study_report import (group_indices, plot_group, plot_sweep, summarize,
                                    summary_markdown, write_curves_csv, write_summary_json,
                                    write_trials_csv)
@@ -25,16 +25,35 @@ _log = logging.getLogger(__name__)
 
 
 def run_study(config: StudyConfig, out: Path, jobs: int = 1, backend: str = "local",
-              ray_address: str | None = None, progress: bool = True) -> dict:
-    """Runs the study and writes its files into ``out``; returns the summary."""
+              ray_address: str | None = None, progress: bool = True,
+              resume: bool = False) -> dict:
+    """Runs the study and writes its files into ``out``; returns the summary.
+
+    With ``resume``, the trials already in ``out/trials.jsonl`` (of this same study) are kept
+    and only the others run.
+    """
     specs = plan_trials(config)
     out.mkdir(parents=True, exist_ok=True)
-    _log.info("study: %d trials (%d users × %d scenes × %s), %d job(s) on %s", len(specs),
-              config.users, config.scenes, ", ".join(config.conditions), jobs, backend)
+    journal = TrialJournal(out / "trials.jsonl", config)
+    results = journal.load(specs) if resume else {}
+    if not resume:
+        journal.start()
+    todo = [i for i in range(len(specs)) if i not in results]
+    _log.info("study: %d trials (%d users × %d scenes × %s)%s, %d job(s) on %s", len(specs),
+              config.users, config.scenes, ", ".join(config.conditions),
+              f", {len(specs) - len(todo)} already done" if resume else "", jobs, backend)
+    bar = Progress(len(todo)) if progress and todo else None
+
+    def finished(k: int, result: dict) -> None:
+        journal.append(specs[todo[k]], result)
+        results[todo[k]] = result
+        if bar is not None:
+            bar.advance()
+
     start = time.perf_counter()
-    results = run_trials(config, specs, jobs, backend, ray_address,
-                         Progress(len(specs)) if progress else None)
+    run_trials(config, [specs[i] for i in todo], jobs, backend, ray_address, finished)
     wall = time.perf_counter() - start
+    results = [results[i] for i in range(len(specs))]
     rows = [r["row"] for r in results]
     curves = [r["curve"] for r in results]
     write_trials_csv(out / "trials.csv", rows)
@@ -135,6 +154,9 @@ def add_study_parser(subparsers: argparse._SubParsersAction) -> None:
                    help="Ray cluster address (default: start a local Ray runtime)")
     p.add_argument("--out", type=Path, default=None,
                    help="output folder (default: a new folder under runs/)")
+    p.add_argument("--resume", action="store_true",
+                   help="keep the trials already in DIR/trials.jsonl (an interrupted run of the "
+                   "same study, --out required) and run only the rest")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True,
                    help="show the progress bar (default: on)")
     p.set_defaults(run=_run)
@@ -150,8 +172,13 @@ def _run(args: argparse.Namespace) -> int:
     except ValueError as e:
         print(f"drake-sa study: error: {e}", file=sys.stderr)
         return 2
+    if args.resume and args.out is None:
+        print("drake-sa study: error: --resume needs the --out folder of the run to resume",
+              file=sys.stderr)
+        return 2
     out = args.out or default_out_dir("study")
-    summary = run_study(config, out, args.jobs, args.backend, args.ray_address, args.progress)
+    summary = run_study(config, out, args.jobs, args.backend, args.ray_address, args.progress,
+                        args.resume)
     print((out / "summary.md").read_text())
     print(f"Results in {out}/: " + ", ".join(sorted(p.name for p in out.iterdir())))
     return 1 if summary["study"]["errors"] else 0

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 
@@ -296,3 +297,27 @@ def test_a_trial_that_raises_is_recorded_not_lost(tmp_path):
     assert row["error"].startswith("ScenarioError: ") and "bad.yaml" in row["error"]
     summary = condition_summary([row])
     assert (summary["trials"], summary["errors"]) == (1, 1) and math.isnan(summary["success_rate"])
+
+
+def test_an_interrupted_study_resumes_where_it_stopped(tmp_path, monkeypatch):
+    import drake_sa.study as study
+
+    config = StudyConfig(users=1, scenes=1, conditions=("teleop", "shared"), duration=12.0)
+    run_study(config, tmp_path, jobs=1, progress=False)
+    first = (tmp_path / "summary.json").read_bytes()
+    journal = (tmp_path / "trials.jsonl").read_text().splitlines()
+    assert len(journal) == 2
+    # As if stopped while the second trial was being written: half a line survives.
+    (tmp_path / "trials.jsonl").write_text(journal[0] + "\n" + journal[1][:40])
+    ran = []
+    real = study.run_study_trial
+    monkeypatch.setattr(study, "run_study_trial",
+                        lambda c, spec: ran.append(spec) or real(c, spec))
+    run_study(config, tmp_path, jobs=1, progress=False, resume=True)
+    assert ran == [TrialSpec(0, 0, "shared")]
+    assert (tmp_path / "summary.json").read_bytes() == first
+    # Another study's journal is not mixed in: with another seed everything runs again.
+    ran.clear()
+    other = dataclasses.replace(config, seed=1)
+    run_study(other, tmp_path, jobs=1, progress=False, resume=True)
+    assert len(ran) == 2
