@@ -264,7 +264,7 @@ class Progress:
         self.start = time.perf_counter()
         self.done = 0
         self._last_decile = -1
-        self._tty = stream.isatty()
+        self._tty = self.stream.isatty()
 
     def advance(self) -> None:
         self.done += 1

@@ -321,3 +321,12 @@ def test_an_interrupted_study_resumes_where_it_stopped(tmp_path, monkeypatch):
     other = dataclasses.replace(config, seed=1)
     run_study(other, tmp_path, jobs=1, progress=False, resume=True)
     assert len(ran) == 2
+
+
+def test_progress_writes_to_standard_error_by_default(capsys):
+    from drake_sa.study import Progress
+
+    progress = Progress(2)
+    progress.advance()
+    progress.advance()
+    assert "2/2 trials" in capsys.readouterr().err
