@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -299,3 +300,21 @@ def test_random_layout_in_region_without_overlaps(random_stations, scenario, see
 @pytest.mark.parametrize("seed", RANDOM_SEEDS)
 def test_random_layout_goals_stay_reachable(random_stations, scenario, seed):
     assert_targets_reachable(random_stations[seed], scenario.robot.ee_frame)
+
+
+def test_the_dense_table_packs_the_same_goals_closer(station):
+    dense = load_scenario(Path(__file__).parents[1] / "diagrams" / "dense.yaml")
+    dense_station = build_station(dense)
+    lo, hi = np.array(dense.layout.region_min), np.array(dense.layout.region_max)
+    for goal in dense_station.goals:
+        g = goal.geometry
+        assert np.all(g.p_WG[:2] - g.footprint_radius >= lo - 1e-12), goal.name
+        assert np.all(g.p_WG[:2] + g.footprint_radius <= hi + 1e-12), goal.name
+    assert_no_overlaps(dense_station, dense.layout.min_gap)
+    assert_targets_reachable(dense_station, dense.robot.ee_frame)
+
+    def mean_gap(s: Station) -> float:
+        xy = xy_of(s)
+        return float(np.mean([np.linalg.norm(a - b) for a, b in itertools.combinations(xy, 2)]))
+
+    assert mean_gap(dense_station) < 0.8 * mean_gap(station)
