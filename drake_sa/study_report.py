@@ -44,6 +44,7 @@ def condition_summary(rows: list[dict]) -> dict:
     """Per-condition figures: success rate, the continuous metrics' quartiles, accuracies."""
     ok = [r for r in rows if not r.get("error")]
     summary = {"trials": len(rows), "errors": len(rows) - len(ok),
+               "diverged": sum(1 for r in ok if r.get("diverged")),
                "success_rate": _rate([r["success"] for r in ok])}
     for metric in CONTINUOUS_METRICS:
         summary[metric] = describe([metric_value(r, metric) for r in ok])
@@ -108,7 +109,8 @@ def summarize(config: StudyConfig, rows: list[dict]) -> dict:
                   "sweep": None if sweep is None else {"field": sweep.field, "scope": sweep.scope,
                                                        "values": list(sweep.values)},
                   "trials": len(rows),
-                  "errors": sum(1 for r in rows if r.get("error"))},
+                  "errors": sum(1 for r in rows if r.get("error")),
+                  "diverged": sum(1 for r in rows if r.get("diverged"))},
         "groups": groups,
     }
 
@@ -183,7 +185,8 @@ def summary_markdown(summary: dict) -> str:
     lines = [f"# Study: {study['users']} users × {study['scenes']} scenes, seed {study['seed']}",
              "",
              f"Scenario `{study['scenario']}`, gaze localisation `{study['localization']}`, "
-             f"{study['trials']} trials ({study['errors']} raised errors). Completion time is "
+             f"{study['trials']} trials ({study['errors']} raised errors, {study['diverged']} "
+             "went NaN and were stopped). Completion time is "
              "over successful trials; a belief that never settles on the goal counts as "
              "stabilising at fraction 1. Quartiles are median [25%, 75%].", ""]
     for group in summary["groups"]:

@@ -154,7 +154,7 @@ def test_condition_summary_by_hand():
                                               (False, None, None, False)])]
     rows.append({"user": 9, "scene": 0, "error": "RuntimeError: boom"})
     s = condition_summary(rows)
-    assert (s["trials"], s["errors"]) == (4, 1)
+    assert (s["trials"], s["errors"], s["diverged"]) == (4, 1, 0)
     assert s["success_rate"] == pytest.approx(2 / 3)
     assert s["completion_time_s"]["median"] == 5.0 and s["completion_time_s"]["n"] == 2
     # The failed trial never stabilised: it counts as fraction 1.
@@ -218,6 +218,7 @@ def test_a_small_study_writes_every_file_with_one_row_per_trial(small_study):
     assert image is not None and image.shape[2] == 3
     text = (out / "summary.md").read_text()
     assert "| shared_gaze | 6 |" in text and "Paired differences" in text
+    assert "18 trials (0 raised errors, 0 went NaN and were stopped)" in text
 
 
 def test_the_summary_does_not_depend_on_the_number_of_jobs(small_study, tmp_path):
