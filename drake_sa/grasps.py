@@ -109,13 +109,19 @@ def grasp_targets(geometry: ObjectGeometry, kind: str, count: int) -> tuple[np.n
     return side_grasps(geometry, count) if kind == "side" else top_grasps(geometry, count)
 
 
+class CrowdedLayout(ValueError):
+    """One draw of a layout ran out of room (earlier objects left no place for a later one);
+    another draw may well fit."""
+
+
 def sample_layout(rng: np.random.Generator, radii: np.ndarray, region_min: np.ndarray,
                   region_max: np.ndarray, min_gap: float, max_tries: int = 1000
                   ) -> tuple[np.ndarray, np.ndarray]:
     """Non-overlapping xy positions (N,2) and yaws (N,) for upright objects of footprint ``radii``.
 
     Each object's footprint circle stays inside the region and ``min_gap`` away from the others
-    (rejection sampling, objects placed largest first). Raises ValueError when they do not fit.
+    (rejection sampling, objects placed largest first). Raises ValueError when an object cannot
+    fit the region at all, and :class:`CrowdedLayout` when this draw found no room for one.
     """
     radii = np.asarray(radii, dtype=float)
     lo, hi = np.asarray(region_min, float), np.asarray(region_max, float)
@@ -133,7 +139,7 @@ def sample_layout(rng: np.random.Generator, radii: np.ndarray, region_min: np.nd
                 xy[i] = candidate
                 break
         else:
-            raise ValueError(f"could not place {len(radii)} objects {min_gap} m apart in the "
-                             f"layout region after {max_tries} tries each")
+            raise CrowdedLayout(f"could not place {len(radii)} objects {min_gap} m apart in "
+                                f"the layout region after {max_tries} tries each")
     yaw = rng.uniform(-np.pi, np.pi, len(radii))
     return xy, yaw

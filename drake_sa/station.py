@@ -26,7 +26,8 @@ from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 from pydrake.systems.primitives import StateInterpolatorWithDiscreteDerivative
 
 from drake_sa import MODELS_DIR
-from drake_sa.grasps import ObjectGeometry, grasp_targets, pre_grasp_positions, sample_layout
+from drake_sa.grasps import (CrowdedLayout, ObjectGeometry, grasp_targets, pre_grasp_positions,
+                             sample_layout)
 from drake_sa.reachability import reachable_targets
 from drake_sa.scenario import Scenario, ScenarioError
 from drake_sa.seeding import random_stream
@@ -141,6 +142,8 @@ def _randomize_layout(plant: MultibodyPlant, scene_graph: SceneGraph, scenario: 
         xy, yaw = sample_layout(rng, np.array([g.footprint_radius for g in geometries]),
                                 np.array(layout.region_min), np.array(layout.region_max),
                                 layout.min_gap)
+    except CrowdedLayout:
+        raise  # this draw only: the caller draws another
     except ValueError as e:
         raise ScenarioError(f"layout: {e}") from None
     for instance, (x, y), psi in zip(instances, xy, yaw):
@@ -297,14 +300,15 @@ def _draw_reachable_layout(plant: MultibodyPlant, scene_graph: SceneGraph, scena
                            make_goals: typing.Callable[[Context], list[Goal]]) -> list[Goal]:
     """Draws layouts until every goal can be grasped; the seed fixes the whole sequence."""
     for attempt in range(MAX_LAYOUT_ATTEMPTS):
-        _randomize_layout(plant, scene_graph, scenario, instances, attempt)
         try:
+            _randomize_layout(plant, scene_graph, scenario, instances, attempt)
             return make_goals(plant.CreateDefaultContext())
-        except UnreachableGoal as e:
+        except (CrowdedLayout, UnreachableGoal) as e:
             _log.info("layout %d of seed %d: %s; drawing another", attempt,
                       layout_seed(scenario), e)
-    raise ScenarioError(f"layout: no reachable layout in {MAX_LAYOUT_ATTEMPTS} draws for this "
-                        "seed; enlarge or move layout.region_min/max")
+    raise ScenarioError(f"layout: no layout that fits and is reachable in {MAX_LAYOUT_ATTEMPTS} "
+                        "draws for this seed; enlarge or move layout.region_min/max, or lower "
+                        "layout.min_gap")
 
 
 def _make_goals(plant: MultibodyPlant, scene_graph: SceneGraph, context: Context, *,

@@ -367,8 +367,9 @@ class TrialJournal:
         self.path.write_text("")
 
     def load(self, specs: list[TrialSpec]) -> dict[int, dict]:
-        """The results already journaled for ``specs``, by index; lines that are cut short or
-        belong to another study are skipped, with a warning naming the line."""
+        """The results already journaled for ``specs``, by index. Trials that raised are left
+        out (to run again, e.g. after a fix); lines that are cut short or belong to another
+        study are skipped, with a warning naming the line."""
         if not self.path.exists():
             return {}
         by_spec = {spec: i for i, spec in enumerate(specs)}
@@ -384,7 +385,8 @@ class TrialJournal:
             if entry.get("study") != self.key or spec not in by_spec:
                 _log.warning("%s:%d: skipping a trial of another study", self.path, number)
                 continue
-            done[by_spec[spec]] = result
+            if not result["row"].get("error"):
+                done[by_spec[spec]] = result
         return done
 
     def append(self, spec: TrialSpec, result: dict) -> None:

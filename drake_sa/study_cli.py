@@ -156,7 +156,7 @@ def add_study_parser(subparsers: argparse._SubParsersAction) -> None:
                    help="output folder (default: a new folder under runs/)")
     p.add_argument("--resume", action="store_true",
                    help="keep the trials already in DIR/trials.jsonl (an interrupted run of the "
-                   "same study, --out required) and run only the rest")
+                   "same study, --out required) and run only the rest and those that raised")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True,
                    help="show the progress bar (default: on)")
     p.set_defaults(run=_run)

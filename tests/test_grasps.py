@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from drake_sa.grasps import (
+    CrowdedLayout,
     PALM_CLEARANCE,
     PALM_TO_EE,
     TOP_CLEARANCE,
@@ -214,7 +215,7 @@ def test_layout_object_larger_than_region():
 def test_layout_too_many_objects():
     # 5 cm objects in a 0.2 x 0.2 region: centres lie in a 0.1 m square (diagonal 0.141 m) but
     # must be 0.05 + 0.05 + 0.05 = 0.15 m apart, so not even a second one fits.
-    with pytest.raises(ValueError, match=r"could not place 5 objects 0\.05 m apart in the layout "
-                                         r"region after 50 tries each"):
+    with pytest.raises(CrowdedLayout, match=r"could not place 5 objects 0\.05 m apart in the "
+                                            r"layout region after 50 tries each"):
         sample_layout(np.random.default_rng(0), [0.05] * 5, [0.0, 0.0], [0.2, 0.2], 0.05,
                       max_tries=50)

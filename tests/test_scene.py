@@ -318,3 +318,13 @@ def test_the_dense_table_packs_the_same_goals_closer(station):
         return float(np.mean([np.linalg.norm(a - b) for a, b in itertools.combinations(xy, 2)]))
 
     assert mean_gap(dense_station) < 0.8 * mean_gap(station)
+
+
+def test_a_crowded_draw_is_redrawn_not_fatal():
+    """The study's scene 2 (study seed 0) on the dense table: its first draw runs out of room."""
+    from drake_sa.study import scene_seed
+
+    dense = load_scenario(Path(__file__).parents[1] / "diagrams" / "dense.yaml")
+    dense.layout.seed = scene_seed(0, 2)
+    station = build_station(dense)
+    assert_no_overlaps(station, dense.layout.min_gap)

@@ -331,3 +331,17 @@ def test_progress_writes_to_standard_error_by_default(capsys):
     progress.advance()
     progress.advance()
     assert "2/2 trials" in capsys.readouterr().err
+
+
+def test_resume_runs_the_trials_that_raised_again(tmp_path):
+    from drake_sa.study import TrialJournal
+
+    config = StudyConfig(users=1, scenes=1, conditions=("teleop", "shared"))
+    journal = TrialJournal(tmp_path / "trials.jsonl", config)
+    journal.start()
+    good = {"row": {"user": 0, "scene": 0, "condition": "teleop", "error": ""}, "curve": [0.5]}
+    bad = {"row": {"user": 0, "scene": 0, "condition": "shared", "error": "ScenarioError: x"},
+           "curve": None}
+    journal.append(TrialSpec(0, 0, "teleop"), good)
+    journal.append(TrialSpec(0, 0, "shared"), bad)
+    assert journal.load(plan_trials(config)) == {0: good}
