@@ -63,9 +63,9 @@ class SimulatedEyes(LeafSystem):
 
     Outputs: ``X_WH`` (RigidTransform) is :func:`~drake_sa.gaze_user.head_pose` at the state's
     time (so it moves at the frame rate and holds between frames), the world camera's pose (+z
-    forward, +x right, +y down). ``gaze_direction_H`` (3,
-    unit, in H of that same ``X_WH``), ``gaze_confidence`` (1) and ``gaze_label`` (1, the
-    :class:`~drake_sa.gaze_user.GazeLabel` as a float) are
+    forward, +x right, +y down). ``gaze_direction_H`` (3, unit, in H of that same ``X_WH``),
+    ``gaze_confidence`` (1) and ``gaze_label`` (1, the :class:`~drake_sa.gaze_user.GazeLabel`
+    as a float) are
     :func:`~drake_sa.gaze_user.gaze_sample` of the state, its noise from
     ``sample_stream(seed, frame)``, frame = round(state.t / period): evaluating again gives the
     same sample. ``p_W_fixation`` (3) is the true 3D point of the current fixation (during a
