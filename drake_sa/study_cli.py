@@ -129,7 +129,7 @@ def add_study_parser(subparsers: argparse._SubParsersAction) -> None:
         "write trials.csv, p_true.csv, summary.md, summary.json, run.json and PNG plots.")
     p.add_argument("--scenario", type=Path, default=DEFAULT_SCENARIO,
                    help="base scenario YAML (default: %(default)s)")
-    p.add_argument("--conditions", type=_conditions, default=DEFAULT_CONDITIONS,
+    p.add_argument("--conditions", type=_conditions, default=",".join(DEFAULT_CONDITIONS),
                    help="comma-separated conditions (default: %(default)s; also blend, "
                    "gaze_only, oracle)")
     p.add_argument("--users", type=_positive_int, default=10,
