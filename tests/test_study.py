@@ -345,3 +345,22 @@ def test_resume_runs_the_trials_that_raised_again(tmp_path):
     journal.append(TrialSpec(0, 0, "teleop"), good)
     journal.append(TrialSpec(0, 0, "shared"), bad)
     assert journal.load(plan_trials(config)) == {0: good}
+
+
+def test_the_command_runs_a_study_and_prints_its_summary(tmp_path, capsys):
+    out = tmp_path / "study"
+    code = main(["study", "--users", "1", "--scenes", "1", "--conditions", "teleop",
+                 "--duration", "2", "--jobs", "1", "--no-progress", "--out", str(out)])
+    printed = capsys.readouterr().out
+    assert code == 0
+    assert "# Study: 1 users × 1 scenes, seed 0" in printed and "| teleop | 1 |" in printed
+    assert (out / "summary.json").exists() and (out / "trials.jsonl").exists()
+    record = json.loads((out / "run.json").read_text())
+    assert record["jobs"] == 1 and record["machine"]["drake"].startswith("1.")
+    # Resuming a finished study runs nothing and writes the same summary.
+    before = (out / "summary.json").read_bytes()
+    assert main(["study", "--users", "1", "--scenes", "1", "--conditions", "teleop",
+                 "--duration", "2", "--jobs", "1", "--no-progress", "--out", str(out),
+                 "--resume"]) == 0
+    assert (out / "summary.json").read_bytes() == before
+    assert main(["study", "--resume"]) == 2  # --resume without --out
