@@ -13,7 +13,7 @@ Writes, next to this script:
 - ``objects/<name>.sdf``: one everyday object per file, model frame at the
   centre of its bottom face, with its marker on the top face;
 - ``markers.csv``: every marker as a machine-readable row (id, model, frame,
-  size_m), read by ``drake_sa.fiducials``;
+  size_m), read by ``drake_sa.gaze.fiducials``;
 - ``README.md``: what is here, with its tables generated from the parameters.
 
 Every number lives in the parameter section below. Run without arguments to
@@ -634,7 +634,7 @@ def readme_intro(table: Table) -> list[str]:
         "- `markers.csv`: every marker, one row each (`id,model,frame,size_m`;"
         " frame in that model,",
         "  size = side of the black square in m), read by"
-        " `drake_sa.fiducials.load_marker_table`.",
+        " `drake_sa.gaze.fiducials.load_marker_table`.",
         "",
     ]
 

@@ -1,0 +1,1 @@
+"""LeafSystems of the robot's side: GoalEvaluator, GoalBeliefEstimator, AssistanceController."""

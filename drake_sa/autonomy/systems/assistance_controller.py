@@ -1,0 +1,102 @@
+"""The assistance controller: turns the belief and the user's twist into the arm's command."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import Context, LeafSystem, ValueProducer
+
+from drake_sa.autonomy.approach import approach_aim, best_target, desired_deflection
+from drake_sa.autonomy.assistance import (AssistancePolicy, clip_to_scaling, combine,
+                                          match_user_speed, predict_then_act_belief,
+                                          qmdp_assistance)
+from drake_sa.autonomy.goal_policy import GoalEvaluation, TargetSet
+
+
+class AssistanceController(LeafSystem):
+    """Shared-autonomy assistance over all goals at once (hindsight optimisation / QMDP).
+
+    ``policy`` (an :class:`~drake_sa.autonomy.assistance.AssistancePolicy` or its spelling):
+
+    - ``"qmdp"``: the reference's u + Σ_g b_g a_g (or the α-blend (1 − α)u + α·Σ b_g a_g),
+      optionally rescaled to the user's speed (``fix_magnitude``; feed it a GoalEvaluator with
+      that variant's constants, ``drake_sa.autonomy.huber.FIX_MAGNITUDE_PARAMS``);
+    - ``"predict_then_act"``: the same with the belief replaced by one-hot on the top goal when it
+      leads the second by more than 0.4, else pure teleoperation (Fagg et al. 2004);
+    - ``"oracle"``: full autonomy toward the true goal's best target (lining up at its
+      pre-grasp first) at the joystick's full speed, ignoring the user: the physical limit of
+      the study. Its gains saturate each axis of the command until 2.5 cm / 0.1 rad from the
+      target, and stay stable at the 40 Hz control rate (loop gain 40·0.2·0.025 = 0.2 per tick).
+
+    The command is clipped per axis to the joystick scaling.
+
+    .. pydrake_system::
+
+        name: AssistanceController
+        input_ports:
+        - X_WE
+        - V_WE_user
+        - belief
+        - goal_evaluation
+        output_ports:
+        - V_WE_command
+        - V_WE_assist
+
+    ``goal_evaluation`` is the :class:`~drake_sa.autonomy.systems.goal_evaluator.GoalEvaluator`'s
+    output (unused by the oracle); ``V_WE_assist`` is what the controller adds to the user's
+    twist (command − user).
+    """
+
+    def __init__(self, targets: TargetSet, scaling: np.ndarray,
+                 policy: AssistancePolicy | str = AssistancePolicy.QMDP, *,
+                 alpha: float | None = None, fix_magnitude: bool = False, true_goal: int = -1,
+                 oracle_gains: tuple[float, float] = (40.0, 10.0)):
+        super().__init__()
+        policy = AssistancePolicy.parse(policy)
+        if policy == AssistancePolicy.ORACLE and not 0 <= true_goal < targets.num_goals:
+            raise ValueError("the oracle needs the true goal's index")
+        self._targets, self._scaling, self._policy = targets, np.asarray(scaling), policy
+        self._alpha, self._fix_magnitude = alpha, fix_magnitude
+        self._oracle_gains = oracle_gains
+        mine = targets.goal_of_target == true_goal
+        self._true_p_WT, self._true_R_WT = targets.p_WT[mine], targets.R_WT[mine]
+        self._X_WE_input = self.DeclareAbstractInputPort("X_WE", AbstractValue.Make(RigidTransform()))
+        self._V_WE_user_input = self.DeclareVectorInputPort("V_WE_user", 6)
+        G = targets.num_goals
+        self._belief_input = self.DeclareVectorInputPort("belief", G)
+        self._goal_evaluation_input = self.DeclareAbstractInputPort("goal_evaluation", AbstractValue.Make(GoalEvaluation(
+            *[np.zeros(G)] * 3, np.zeros((G, 6)))))
+        # Both outputs derive from one command, computed once per input change.
+        command = self.DeclareCacheEntry(
+            "command", ValueProducer(allocate=AbstractValue.Make(np.zeros(6)).Clone,
+                                     calc=self._calc_command),
+            {self.all_input_ports_ticket()})
+        self.DeclareVectorOutputPort(
+            "V_WE_command", 6, lambda c, out: out.SetFromVector(command.Eval(c)),
+            prerequisites_of_calc={command.ticket()})
+        self.DeclareVectorOutputPort(
+            "V_WE_assist", 6,
+            lambda c, out: out.SetFromVector(command.Eval(c) - self._V_WE_user_input.Eval(c)),
+            prerequisites_of_calc={command.ticket()})
+
+    def _calc_command(self, context: Context, cache: AbstractValue) -> None:
+        X_WE = self._X_WE_input.Eval(context)
+        p, R = X_WE.translation(), X_WE.rotation().matrix()
+        user = self._V_WE_user_input.Eval(context)
+        if self._policy == AssistancePolicy.ORACLE:
+            i = best_target(p, R, self._true_p_WT, self._true_R_WT)
+            aim = approach_aim(p, R, self._true_p_WT[i], self._true_R_WT[i])
+            # Saturated per axis, not by norm: the joystick's limits are per axis, and the
+            # oracle is the fastest motion they allow.
+            deflection = desired_deflection(p, R, aim, self._true_R_WT[i], *self._oracle_gains)
+            cache.set_value(clip_to_scaling(self._scaling * deflection, self._scaling))
+            return
+        belief = self._belief_input.Eval(context)
+        if self._policy == AssistancePolicy.PREDICT_THEN_ACT:
+            belief = predict_then_act_belief(belief)
+        actions = self._goal_evaluation_input.Eval(context).action
+        twist = combine(user, qmdp_assistance(belief, actions), self._alpha)
+        if self._fix_magnitude:
+            twist = match_user_speed(twist, user)
+        cache.set_value(clip_to_scaling(twist, self._scaling))

@@ -1,0 +1,39 @@
+"""The ``drake-sa`` command line: argparse only, one module per subcommand.
+
+Each subcommand module registers its parser with ``add_parser`` and imports what it runs (Drake
+among it) only when it runs, so ``--help`` and the commands that need no Drake start quickly.
+Nothing in the package imports this one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+
+import drake_sa
+from drake_sa.cli import bench, replay, simulate, study
+from drake_sa.errors import DrakeSaError
+
+
+def make_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="drake-sa",
+        description="Gaze-informed shared autonomy for an assistive robot arm, in Drake.")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {drake_sa.__version__}")
+    parser.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
+    subparsers = parser.add_subparsers(dest="command", required=True)
+    for command in (simulate, replay, study, bench):
+        command.add_parser(subparsers)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = make_parser().parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
+                        format="%(levelname)s %(name)s: %(message)s")
+    try:
+        return args.run(args)
+    except DrakeSaError as e:
+        print(f"drake-sa: error: {e}", file=sys.stderr)
+        return 2

@@ -1,0 +1,75 @@
+"""``drake-sa simulate``: one trial of a scenario, with its metrics, trace and recording."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from drake_sa.cli.outputs import default_out_dir
+from drake_sa.common.paths import DEFAULT_SCENARIO
+from drake_sa.errors import ScenarioError
+from drake_sa.sim.conditions import CONDITIONS, USER_KINDS
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("simulate", help="run one trial and write its results",
+                              description="Run one trial of a scenario and write metrics.json, "
+                              "trace.csv and (with Meshcat) recording.html into the output folder.")
+    p.add_argument("--scenario", type=Path, default=DEFAULT_SCENARIO,
+                   help="scenario YAML file (default: %(default)s)")
+    p.add_argument("--condition", choices=CONDITIONS, default="teleop",
+                   help="who commands the arm (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
+    p.add_argument("--user", choices=USER_KINDS, default=None,
+                   help="override the scenario's user: a simulated one, or 'meshcat' to drive "
+                   "the arm yourself from the Meshcat page (keyboard or gamepad; use "
+                   "--realtime 1)")
+    p.add_argument("--duration", type=float, default=None,
+                   help="override the scenario's time limit [s]")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output folder (default: a new folder under runs/)")
+    p.add_argument("--meshcat", action=argparse.BooleanOptionalAction, default=True,
+                   help="serve the Meshcat view and save its recording (default: on)")
+    p.add_argument("--realtime", type=float, default=0.0, metavar="RATE",
+                   help="target real-time rate, e.g. 1.0 to watch live (default: as fast as "
+                   "possible)")
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from drake_sa.sim.scenario import load_scenario
+    from drake_sa.sim.trial import run_trial, write_outputs
+
+    scenario = load_scenario(args.scenario)
+    if args.seed is not None:
+        scenario.seed = args.seed
+    if args.user is not None:
+        scenario.user.kind = args.user
+    if args.duration is not None:
+        if not args.duration > 0:
+            raise ScenarioError("--duration must be positive")
+        scenario.duration = args.duration
+    meshcat = None
+    if args.meshcat:
+        from pydrake.geometry import StartMeshcat
+        meshcat = StartMeshcat()
+        # From behind the user's left shoulder, looking over the table.
+        meshcat.SetCameraPose(np.array([-0.6, 0.9, 0.8]), np.array([0.5, 0.0, 0.1]))
+        print(f"Meshcat: {meshcat.web_url()}", flush=True)
+    out = args.out or default_out_dir(args.condition)
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        result = run_trial(scenario, args.condition, meshcat, args.realtime,
+                           video_path=out / "gaze_heatmap.mp4")
+    except ScenarioError as e:  # found while building: say which file it came from
+        raise ScenarioError(f"{args.scenario}: {e}") from None
+    write_outputs(result, out, meshcat)
+    m = result.metrics
+    outcome = (f"reached the {m['goal']} in {m['completion_time_s']:.2f} s" if m["success"]
+               else f"did not reach the {m['goal']} within {scenario.duration:g} s")
+    print(f"{m['condition']} (seed {m['seed']}): {outcome}; simulated {m['sim_time_s']:.2f} s "
+          f"in {m['wall_time_s']:.2f} s of wall time")
+    print(f"Results in {out}/: " + ", ".join(sorted(p.name for p in out.iterdir())))
+    return 0

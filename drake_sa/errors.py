@@ -1,0 +1,38 @@
+"""drake-sa's exceptions: one root, so a caller (the command line) can catch every bad input.
+
+Each message names where the bad value came from (file and line, key, column or flag); the
+command line prints it in one line and exits with status 2.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+class DrakeSaError(ValueError):
+    """Something a user supplied cannot be used; the message says what and where."""
+
+
+class ScenarioError(DrakeSaError):
+    """A scenario (file, key or command-line override) that cannot be used."""
+
+
+class UnreachableGoal(ScenarioError):
+    """A goal none of whose grasp targets the arm can reach."""
+
+
+class ReplayError(DrakeSaError):
+    """A bad replay option."""
+
+
+class DataFileError(DrakeSaError):
+    """A data file that cannot be used; the message names the file, the line and the column."""
+
+    def __init__(self, path: Path | str, line: int | None, column: str | None, message: str):
+        where = str(path) if line is None else f"{path}:{line}"
+        what = f"column {column!r}: " if column else ""
+        super().__init__(f"{where}: {what}{message}")
+        self.path, self.line, self.column = Path(path), line, column
+
+
+__all__ = ["DrakeSaError", "ScenarioError", "UnreachableGoal", "ReplayError", "DataFileError"]

@@ -1,0 +1,1 @@
+"""Scoring: trial metrics, statistics, plots, and replay of recorded gaze episodes (numpy + OpenCV)."""

@@ -1,0 +1,78 @@
+"""Trial metrics of DESIGN.md §7, computed from logged arrays (pure numpy)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from drake_sa.autonomy.huber import target_distances
+
+
+def at_goal(p: np.ndarray, R: np.ndarray, p_WT: np.ndarray, R_WT: np.ndarray,
+            max_distance: float, max_angle: float) -> bool:
+    """True when the pose is within both tolerances of one and the same target."""
+    d, theta = target_distances(p, R, p_WT, R_WT)
+    return bool(np.any((d <= max_distance) & (theta <= max_angle)))
+
+
+def first_input_time(times: np.ndarray, user_twists: np.ndarray) -> float | None:
+    """Time of the first sample with a non-zero user command, or None if there is none."""
+    active = np.any(user_twists != 0.0, axis=1)
+    return float(times[np.argmax(active)]) if np.any(active) else None
+
+
+def completion_time(times: np.ndarray, user_twists: np.ndarray,
+                    success_time: float | None) -> float | None:
+    """Time from the first non-zero user input to success (None when the trial failed)."""
+    start = first_input_time(times, user_twists)
+    if success_time is None or start is None:
+        return None
+    return success_time - start
+
+
+def active_fraction(user_twists: np.ndarray) -> float:
+    """Share of the control ticks with a non-zero joystick input (Aronson & Admoni 2022)."""
+    return float(np.mean(np.any(user_twists != 0.0, axis=1))) if len(user_twists) else 0.0
+
+
+def input_integral(deflections: np.ndarray, period: float) -> float:
+    """∫‖j‖ dt of the joystick deflection over the trial [s at full deflection]."""
+    return float(np.sum(np.linalg.norm(deflections, axis=1)) * period)
+
+
+def leads(beliefs: np.ndarray, goal: int) -> np.ndarray:
+    """Per sample, whether ``goal`` has strictly the largest belief (a tie is no prediction)."""
+    others = np.delete(beliefs, goal, axis=1)
+    return beliefs[:, goal] > np.max(others, axis=1, initial=-np.inf)
+
+
+def stabilization_time(times: np.ndarray, beliefs: np.ndarray, goal: int) -> float | None:
+    """Earliest time after which ``goal`` leads the belief to the end; None if it never does."""
+    lead = leads(beliefs, goal)
+    if len(lead) == 0 or not lead[-1]:
+        return None
+    lost = np.flatnonzero(~lead)
+    return float(times[0] if len(lost) == 0 else times[lost[-1] + 1])
+
+
+def accuracy_at(times: np.ndarray, beliefs: np.ndarray, goal: int,
+                fractions: tuple[float, ...] = (0.25, 0.5, 0.75)) -> dict[str, bool]:
+    """Whether ``goal`` leads the belief at each fraction of the trial's duration."""
+    lead = leads(beliefs, goal)
+    end = times[-1]
+    index = np.searchsorted(times, [f * end for f in fractions], side="right") - 1
+    return {f"{f:g}": bool(lead[max(i, 0)]) for f, i in zip(fractions, index)}
+
+
+def fixation_goal_share(labels: np.ndarray, goal_label: int, target_labels: tuple[int, ...]
+                        ) -> float | None:
+    """Share of fixations on the goal: runs of one fixation-target label, as HARMONIC counts.
+
+    ``labels`` is the per-sample gaze label; samples whose label is not a fixation target
+    (saccades, blinks) separate fixations. None when there was no fixation at all.
+    """
+    labels = np.asarray(labels).astype(int)
+    is_target = np.isin(labels, target_labels)
+    starts = is_target & np.concatenate([[True], labels[1:] != labels[:-1]])
+    if not np.any(starts):
+        return None
+    return float(np.mean(labels[starts] == goal_label))

@@ -1,0 +1,159 @@
+"""Fixation-to-goal likelihood: the per-frame p(g | I_t) from gaze, smoothed into p(g | η0→t)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
+
+from drake_sa.gaze.filters import FilterKind, HmmGoalFilter, KalmanGoalFilter, KalmanState
+from drake_sa.trackers.pupil import DEFAULT_MIN_CONFIDENCE
+from drake_sa.gaze.likelihood import (DEFAULT_SIGMA_DEG,
+                                      gaze_log_likelihood, sigma_pixels)
+
+FILTERS = {FilterKind.KALMAN: KalmanGoalFilter, FilterKind.HMM: HmmGoalFilter}
+#: The smallest probability the log output takes (a filter with a zero floor / ε could give
+#: exactly 0; its log would be −inf, and 0·(−inf) = NaN in a weighted fusion).
+_MIN_PROBABILITY = 1e-300
+
+
+class FixationGoalLikelihood(LeafSystem):
+    """The paper's gaze goal predictor: p(g_i | I_t) ∝ exp(−‖o_i − z‖/σ), then a smoothing filter.
+
+    .. pydrake_system::
+
+        name: FixationGoalLikelihood
+        input_ports:
+        - gaze_point
+        - object_centres
+        - object_visible
+        - robot_weight (optional)
+        output_ports:
+        - frame_distribution
+        - log_gaze_belief
+        - gaze_belief
+        - rejected_frames
+
+    Every ``period``: the frame's log-likelihood
+    :func:`~drake_sa.gaze.likelihood.gaze_log_likelihood` of the gaze point z against the
+    visible objects' image centres o_i (σ = :func:`~drake_sa.gaze.likelihood.sigma_pixels` of
+    ``sigma_deg``), then one step of the filter (:class:`~drake_sa.gaze.filters.KalmanGoalFilter`
+    or :class:`~drake_sa.gaze.filters.HmmGoalFilter`) with dt = ``period``. A frame with no
+    evidence (z not finite, confidence NaN or below ``min_confidence``, no visible object with a
+    finite centre) only predicts, and is counted in ``rejected_frames`` (1).
+
+    Inputs: ``gaze_point`` (4) = [x_px, y_px, confidence, t] (NaN pixels = no gaze; t is not
+    used), ``object_centres`` (2G) = [x0, y0, x1, y1, ...] px, ``object_visible`` (G, > 0.5 =
+    visible; NaN = not), ``robot_weight`` (1, optional, the probability that the fixation is on
+    the robot, which tempers the frame toward uniform; clipped to [0, 1], NaN or unconnected = 0).
+
+    Outputs, all finite: ``frame_distribution`` (G) is the last frame's p(g | I_t) (uniform
+    when it gave no evidence); ``gaze_belief`` (G) the filter's p(g | η0→t) and
+    ``log_gaze_belief`` (G) its log, for GoalBeliefEstimator's ``log_likelihood_gaze``. The
+    filter state (Kalman: the means then the variances, 2G; HMM: the belief, G) and the last
+    frame are discrete state; before the first update the belief and the frame are uniform.
+    """
+
+    def __init__(self, num_goals: int, K: np.ndarray, sigma_deg: float = DEFAULT_SIGMA_DEG,
+                 min_confidence: float = DEFAULT_MIN_CONFIDENCE,
+                 filter: FilterKind | str = FilterKind.HMM,
+                 filter_params: Mapping[str, float] | None = None, period: float = 1.0 / 30.0,
+                 *, out_of_view: str = "least_visible"):
+        """
+        Args:
+            num_goals: G.
+            K: (3, 3) the world camera's intrinsics (for σ in pixels).
+            sigma_deg: σ of the likelihood in degrees of visual angle.
+            min_confidence: gaze samples below this tracker confidence are dropped.
+            filter: ``"kalman"`` or ``"hmm"``.
+            filter_params: keyword arguments of that filter's dataclass (its defaults if None).
+            period: the update period [s], the filters' dt.
+            out_of_view: how an object out of view is scored (``gaze_log_likelihood``).
+        """
+        super().__init__()
+        filter = FilterKind.parse(filter)
+        self._G = int(num_goals)
+        self._sigma_px = sigma_pixels(sigma_deg, K)
+        self._min_confidence = float(min_confidence)
+        self._filter = FILTERS[filter](**dict(filter_params or {}))
+        self._kalman = filter == FilterKind.KALMAN
+        self._period = float(period)
+        self._out_of_view = out_of_view
+        G = self._G
+
+        self._gaze = self.DeclareVectorInputPort("gaze_point", 4)
+        self._centres = self.DeclareVectorInputPort("object_centres", 2 * G)
+        self._visible = self.DeclareVectorInputPort("object_visible", G)
+        self._robot = self.DeclareVectorInputPort("robot_weight", 1)
+
+        initial = self._filter.initial_state(G)
+        x0 = (np.concatenate([initial.mean, initial.variance]) if self._kalman
+              else np.asarray(initial, dtype=float))
+        self._state = self.DeclareDiscreteState(x0)
+        self._frame = self.DeclareDiscreteState(np.full(G, 1.0 / G))
+        self._rejected = self.DeclareDiscreteState(np.zeros(1))
+        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
+
+        self.DeclareStateOutputPort("frame_distribution", self._frame)
+        self.DeclareVectorOutputPort("log_gaze_belief", G, self._calc_log_belief,
+                                     prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareVectorOutputPort("gaze_belief", G, self._calc_belief,
+                                     prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareStateOutputPort("rejected_frames", self._rejected)
+
+    @property
+    def goal_filter(self) -> KalmanGoalFilter | HmmGoalFilter:
+        return self._filter
+
+    @property
+    def sigma_px(self) -> float:
+        return self._sigma_px
+
+    def _filter_state(self, x: np.ndarray):
+        if self._kalman:
+            return KalmanState(x[:self._G].copy(), x[self._G:].copy())
+        return x.copy()
+
+    def _observation(self, context: Context) -> np.ndarray | None:
+        """The frame's normalised log p(g | I_t), or None when it carries no evidence."""
+        gaze = np.asarray(self._gaze.Eval(context), dtype=float)
+        centres = np.asarray(self._centres.Eval(context), dtype=float).reshape(self._G, 2)
+        visible = np.asarray(self._visible.Eval(context), dtype=float) > 0.5
+        weight = 0.0
+        if self._robot.HasValue(context):
+            weight = float(self._robot.Eval(context)[0])
+            weight = 0.0 if math.isnan(weight) else min(max(weight, 0.0), 1.0)
+        log_p = gaze_log_likelihood(gaze[:2], centres, self._sigma_px, visible, float(gaze[2]),
+                                    min_confidence=self._min_confidence, robot_weight=weight,
+                                    out_of_view=self._out_of_view)
+        if log_p is None or not np.all(np.isfinite(log_p)):
+            # Non-finite only for distances that overflow (a gaze point near 1e308 px).
+            return None
+        return log_p
+
+    def _update(self, context: Context, state: DiscreteValues) -> None:
+        observation = self._observation(context)
+        x = context.get_discrete_state(self._state).value()
+        s = self._filter.step(self._filter_state(x), observation, self._period)
+        state.set_value(self._state, np.concatenate([s.mean, s.variance]) if self._kalman
+                        else np.asarray(s, dtype=float))
+        if observation is None:
+            state.set_value(self._frame, np.full(self._G, 1.0 / self._G))
+            state.set_value(self._rejected, context.get_discrete_state(self._rejected).value()
+                            + 1.0)
+        else:
+            state.set_value(self._frame, np.exp(observation))
+
+    def _belief(self, context: Context) -> np.ndarray:
+        x = context.get_discrete_state(self._state).value()
+        b = np.asarray(self._filter.distribution(self._filter_state(x)), dtype=float)
+        b = np.maximum(np.nan_to_num(b, nan=0.0), _MIN_PROBABILITY)
+        return b / b.sum()
+
+    def _calc_belief(self, context: Context, output: BasicVector) -> None:
+        output.SetFromVector(self._belief(context))
+
+    def _calc_log_belief(self, context: Context, output: BasicVector) -> None:
+        output.SetFromVector(np.log(self._belief(context)))

@@ -1,0 +1,250 @@
+"""The simulated eyes' parameters and what they mean (pure numpy).
+
+The fixation process itself, and what each parameter does in it, is :mod:`drake_sa.humans.eyes`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+
+import numpy as np
+
+
+class GazeLabel(enum.IntEnum):
+    """What the eyes are doing; the first five are fixation targets."""
+    GOAL = 0
+    END_EFFECTOR = 1
+    OTHER_OBJECT = 2
+    TABLE = 3
+    ROBOT = 4  # the arm, not the gripper
+    SACCADE = 5
+    BLINK = 6
+
+
+#: The fixation targets, in the order of :func:`fixation_probabilities`.
+TARGETS = (GazeLabel.GOAL, GazeLabel.END_EFFECTOR, GazeLabel.OTHER_OBJECT, GazeLabel.TABLE,
+           GazeLabel.ROBOT)
+
+
+class Forced(enum.IntEnum):
+    """Why the current fixation is where it is."""
+    FREE = 0    # drawn from the shares
+    GLANCE = 1  # the initial glance at the goal
+    LEAD = 2    # the eye-hand lead before the grasp
+
+
+
+@dataclasses.dataclass(frozen=True)
+class GazeUserParams:
+    """Every number of the simulated eyes and head; all can be swept by a study.
+
+    Sources: "HARMONIC" = Aronson et al., IROS 2021, real gaze during shared manipulation with a
+    JACO-like arm (via DESIGN §2.3). "ours" = our choice, where no number was given.
+    """
+
+    # --- where fixations go (shares of all fixations, sum 1) ---
+    #: HARMONIC: 16% of fixations were on the goal object.
+    goal_fixation_share: float = 0.16
+    #: HARMONIC: most fixations were on the robot's end effector; 0.55 is ours ("most of the rest").
+    end_effector_share: float = 0.55
+    #: Ours: the other objects on the table (the distractors), split evenly among them.
+    other_objects_share: float = 0.12
+    #: Ours: a point on the table, uniform over the table region given with the targets.
+    table_share: float = 0.07
+    #: Ours: the arm (links, not the gripper).
+    robot_share: float = 0.10
+    #: HARMONIC: 10% of trials had no fixation on the goal at all.
+    no_goal_fixation_trial_rate: float = 0.10
+    #: Ours: the trial length [s] (start to the hand's arrival) at which goal_fixation_share is
+    #: matched, forced glance and lead included (see the module docstring).
+    share_reference_trial_s: float = 10.0
+
+    # --- fixations and saccades ---
+    #: Mean fixation duration [s]. Natural-task fixations are typically 200–400 ms (Land &
+    #: Hayhoe 2001; Rayner 1998 reports means of ~225 ms reading, ~275 ms search, ~330 ms scene
+    #: viewing). 0.30 s is ours, in that range.
+    fixation_mean_s: float = 0.30
+    #: Gamma shape of the fixation duration (ours): CV = 1/√4 = 0.5, the right-skewed spread of
+    #: fixation-duration distributions (sd ≈ 150 ms at a 300 ms mean).
+    fixation_shape: float = 4.0
+    #: Saccade duration, uniform in [min, max] [s]: 30–50 ms, the main-sequence duration of the
+    #: 5–15° saccades between objects on a table (~2–3 ms/deg + ~20 ms). Gaze moves during it.
+    saccade_min_s: float = 0.03
+    saccade_max_s: float = 0.05
+    #: Ours: std [m] (per axis) of where a fixation lands around an object's or the gripper's
+    #: centre, and around a point of the arm.
+    object_fixation_spread_m: float = 0.01
+    robot_fixation_spread_m: float = 0.02
+
+    # --- eye-hand coordination (0 disables) ---
+    #: Glance at the goal before the first joystick input [s] (DESIGN §2.3 "glance at the goal
+    #: before starting a translation"; the duration ~0.5 s is ours).
+    initial_glance_s: float = 0.5
+    #: People fixate a target ~600 ms before the hand grasps it (Land & Hayhoe 2001; Hayhoe &
+    #: Ballard 2005): the eyes are on the goal over the last grasp_lead_s before arrival.
+    grasp_lead_s: float = 0.6
+    #: Ours: the lead ends early if the estimated time to arrival rises above this [s] (the hand
+    #: stopped or turned away); it starts again when the hand comes back.
+    grasp_lead_release_s: float = 1.5
+
+    # --- tracker ---
+    #: RMS angular error [deg] of each sample (white), split evenly between two axes. Pupil Core's
+    #: accuracy is ~0.6° (2D mode; ~1.5° in 3D mode); 1° is between them (ours).
+    tracker_noise_deg: float = 1.0
+    #: RMS [deg] of a constant per-trial offset (calibration error, headset slip). Pupil Core's
+    #: 0.6° accuracy is mostly such an offset: its specified sample-to-sample precision is a few
+    #: hundredths of a degree. So an estimator that averages samples cannot remove it.
+    tracker_bias_deg: float = 0.6
+    #: Blinks per minute. Spontaneous blinking is ~15–20/min at rest and drops during visual
+    #: tasks (Bentivoglio et al. 1997: ~17/min at rest, ~4.5/min reading); 10/min is ours.
+    blink_rate_per_min: float = 10.0
+    #: Blink duration, uniform in [min, max] [s] (~0.1–0.3 s); confidence is 0 during a blink.
+    #: (Pupil's blink detector reports longer ones: the 3 blinks of the export sample beside
+    #: DESIGN.md last 0.38–0.45 s, its onset and offset ramps included.)
+    blink_min_s: float = 0.1
+    blink_max_s: float = 0.3
+    #: Ours: share of the other samples whose confidence is drawn uniform below the threshold.
+    #: (The 7 s export sample beside DESIGN.md has 12% of its non-blink samples below 0.6, most
+    #: next to blinks; 5% is a clean recording.)
+    low_confidence_share: float = 0.05
+    #: Pupil's exports usually drop confidence < 0.6.
+    low_confidence_threshold: float = 0.6
+    #: Ours: extra RMS angular error [deg] of low-confidence and blink samples (bad pupil fits),
+    #: so that a consumer that ignores confidence is hurt as on real data.
+    low_confidence_noise_deg: float = 5.0
+    #: Ours: good samples have confidence uniform in [good_confidence_min, 1].
+    good_confidence_min: float = 0.8
+
+    # --- head ---
+    #: The seated user beside the arm, looking at the table (world frame, robot base at 0).
+    head_position_W: tuple[float, float, float] = (-0.15, 0.30, 0.50)
+    head_target_W: tuple[float, float, float] = (0.55, 0.0, 0.0)
+    #: Ours: small natural head motion; each rotation-vector component [deg] and each translation
+    #: component [m] (head frame) is a sum of sinusoids bounded by ± these amplitudes.
+    head_rotation_amplitude_deg: float = 1.5
+    head_translation_amplitude_m: float = 0.01
+    #: Ours: periods [s] of the sinusoids (slow postural sway), and how many per axis.
+    head_min_period_s: float = 3.0
+    head_max_period_s: float = 20.0
+    head_num_sinusoids: int = 3
+
+    def __post_init__(self):
+        shares = self.shares()
+        if np.any(shares < 0) or not math.isclose(float(shares.sum()), 1.0, abs_tol=1e-9):
+            raise ValueError(f"GazeUserParams: the fixation shares must be ≥ 0 and sum to 1, "
+                             f"got {shares.tolist()}")
+        if not self.goal_fixation_share < 1.0:
+            raise ValueError("GazeUserParams: goal_fixation_share must be < 1")
+        if not 0.0 <= self.no_goal_fixation_trial_rate <= 1.0:
+            raise ValueError("GazeUserParams: no_goal_fixation_trial_rate must be in [0, 1]")
+        if not (self.fixation_mean_s > 0 and self.fixation_shape > 0):
+            raise ValueError("GazeUserParams: the fixation duration must be positive")
+        if not 0.0 <= self.saccade_min_s <= self.saccade_max_s:
+            raise ValueError("GazeUserParams: need 0 ≤ saccade_min_s ≤ saccade_max_s")
+        if not 0.0 <= self.blink_min_s <= self.blink_max_s:
+            raise ValueError("GazeUserParams: need 0 ≤ blink_min_s ≤ blink_max_s")
+        if self.blink_rate_per_min < 0 or (
+                self.blink_rate_per_min > 0
+                and not 60.0 / self.blink_rate_per_min > self.blink_mean_s()):
+            raise ValueError("GazeUserParams: blinks would overlap (rate × duration ≥ 1)")
+        for name in ("low_confidence_share", "low_confidence_threshold", "good_confidence_min"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"GazeUserParams: {name} must be in [0, 1]")
+        if self.good_confidence_min < self.low_confidence_threshold:
+            raise ValueError("GazeUserParams: good samples must be above the threshold")
+        for name in ("initial_glance_s", "grasp_lead_s", "tracker_noise_deg", "tracker_bias_deg",
+                     "low_confidence_noise_deg", "head_rotation_amplitude_deg",
+                     "head_translation_amplitude_m", "object_fixation_spread_m",
+                     "robot_fixation_spread_m"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"GazeUserParams: {name} must not be negative")
+        if not 0 < self.head_min_period_s <= self.head_max_period_s:
+            raise ValueError("GazeUserParams: need 0 < head_min_period_s ≤ head_max_period_s")
+
+    def shares(self) -> np.ndarray:
+        """The five shares in the order of :data:`TARGETS`."""
+        return np.array([self.goal_fixation_share, self.end_effector_share,
+                         self.other_objects_share, self.table_share, self.robot_share])
+
+    def saccade_mean_s(self) -> float:
+        return 0.5 * (self.saccade_min_s + self.saccade_max_s)
+
+    def blink_mean_s(self) -> float:
+        return 0.5 * (self.blink_min_s + self.blink_max_s)
+
+
+DEFAULT_PARAMS = GazeUserParams()
+
+
+def free_goal_probability(params: GazeUserParams) -> float:
+    """Probability that a free fixation of a normal (not no-goal) trial picks the goal.
+
+    In a trial of length T = ``share_reference_trial_s`` with F forced goal fixations (glance,
+    lead) taking T_F, about N = (T − T_F)/(fixation + saccade mean) + 1 free fixations are drawn.
+    A trigger that finds the eyes already on the goal (probability p) extends that fixation
+    instead of adding one, so a normal trial has G = p·N + F·(1 − p) goal fixations out of
+    N + F·(1 − p). Matching G/(N + F·(1 − p)) = s/(1 − r) (s the share, r the no-goal rate, so
+    that the share over all trials is s) gives p = (s'·(N + F) − F)/(N − F·(1 − s')), s' =
+    s/(1 − r); it is clipped at 0 where the forced fixations alone exceed the share. (Triggers
+    that redirect a saccade begun within the step add no fixation either; at 30 Hz that moves
+    the share by ~0.001, and we neglect it.)
+    """
+    s, r = params.goal_fixation_share, params.no_goal_fixation_trial_rate
+    if r >= 1.0:
+        return 0.0
+    forced = [(params.initial_glance_s, params.initial_glance_s > 0),
+              (params.grasp_lead_s, params.grasp_lead_s > 0)]
+    F = sum(on for _, on in forced)
+    T_F = sum(d + params.saccade_max_s for d, on in forced if on)
+    cycle = params.fixation_mean_s + params.saccade_mean_s()
+    N = max(params.share_reference_trial_s - T_F, 0.0) / cycle + 1.0
+    s_normal = min(s / (1.0 - r), 1.0)
+    denominator = N - F * (1.0 - s_normal)
+    if denominator <= 0.0:  # a reference trial too short for more than the forced fixations
+        return 0.0
+    p = (s_normal * (N + F) - F) / denominator
+    return float(min(max(p, 0.0), 1.0))
+
+
+#: The fixation-target shares, which sum to 1.
+SHARE_FIELDS = ("goal_fixation_share", "end_effector_share", "other_objects_share",
+                "table_share", "robot_share")
+
+
+def params_with(overrides: dict[str, float], base: GazeUserParams = DEFAULT_PARAMS
+                ) -> GazeUserParams:
+    """``base`` with ``overrides``; shares that are not overridden are rescaled to keep the sum 1.
+
+    So a sweep can set ``goal_fixation_share`` alone: the other targets keep their proportions.
+    """
+    values = {**dataclasses.asdict(base), **overrides}
+    fixed = [f for f in SHARE_FIELDS if f in overrides]
+    free = [f for f in SHARE_FIELDS if f not in overrides]
+    free_total = sum(values[f] for f in free)
+    if fixed and free and free_total > 0:
+        scale = (1.0 - sum(values[f] for f in fixed)) / free_total
+        values.update({f: values[f] * scale for f in free})
+    return GazeUserParams(**values)
+
+
+def fixation_probabilities(params: GazeUserParams, num_objects: int,
+                           no_goal_trial: bool) -> np.ndarray:
+    """Probabilities (5,) that a free fixation picks each of :data:`TARGETS`.
+
+    Non-goal targets keep the ratios of their shares (so their shares of all fixations hold at
+    any trial length); with a single object the other-objects share goes to the rest likewise.
+    """
+    shares = params.shares().copy()
+    if num_objects < 2:
+        shares[GazeLabel.OTHER_OBJECT] = 0.0
+    rest = shares.copy()
+    rest[GazeLabel.GOAL] = 0.0
+    if rest.sum() <= 0.0:
+        rest[GazeLabel.END_EFFECTOR] = 1.0
+    rest /= rest.sum()
+    p_goal = 0.0 if no_goal_trial else free_goal_probability(params)
+    probs = (1.0 - p_goal) * rest
+    probs[GazeLabel.GOAL] = p_goal
+    return probs

@@ -1,0 +1,410 @@
+"""Decision rules of the simulated joystick user (pure numpy).
+
+The user knows their goal and steers toward its best grasp target, the one with the smallest
+Huber cost-to-go from where the hand is (the reference's choice, DESIGN §3).
+
+Two users are built from these rules (see
+:class:`drake_sa.humans.systems.joystick_user_model.JoystickUserModel`):
+
+* ``scripted``: the reference's deterministic user, :func:`scripted_deflection`.
+* ``noisy``: a noisy-rational (Boltzmann) user, :func:`decide_deflection`, with a reaction delay,
+  pauses, Gaussian deflection noise, an optional 2-axis modal joystick and an optional change of
+  mind. The scripted user is its noise-free special case (infinite rationality, no noise, no
+  delay, no pauses, speed 1).
+
+The Boltzmann choice (why it is built the way it is)
+----------------------------------------------------
+The user's deflection u is drawn from p(u) ∝ exp(−β·Q(x, u)), with Q the Huber Q-value of the
+best target (:func:`drake_sa.autonomy.huber.q_values`: one look-ahead step of the twist u scaled by the
+joystick). Two choices make this usable as a model of a person:
+
+1. *Magnitude from the scripted law, direction from the Boltzmann.* Candidates keep the norm of
+   the scripted (proportional, saturating) deflection and differ only in direction. Among them the
+   scripted direction is the exact minimiser of Q (straight line for translation; the error axis
+   for rotation, by the triangle inequality on SO(3)), so β → ∞ gives back the scripted user.
+   (In the modal joystick's mixed z-yaw mode it is close to the minimiser, not exactly it.)
+   Letting the Boltzmann pick the magnitude too would make the user "dead-beat" over the 0.1 s
+   look-ahead, a gain that oscillates under a human reaction delay.
+2. *Regret normalised by the stakes.* Raw Q differences shrink near the goal (the Huber value is
+   quadratic there) and rotation carries a weight of only w_r = 0.07, so a fixed β would leave the
+   user random near the goal and random in rotation, and unable to ever finish the grasp. We
+   score each candidate by its regret relative to the progress the best one makes,
+   r(u) = (Q(u) − Q(u*)) / (Q(0) − Q(u*)), i.e. a Boltzmann in Q whose rationality is divided by
+   the stakes at the current state. Far from the goal r = 1 − cos(angle to u*) to first order, so
+   the user's direction is then exactly von Mises–Fisher with concentration κ = β (mean cosine
+   coth β − 1/β in 3D): β is a dimensionless concentration that means the same everywhere.
+
+Sampling is importance resampling: K proposals from that von Mises–Fisher distribution, weighted
+by exp(−β·r)/exp(−β·(1 − cos)), one drawn by weight. Translation and rotation are drawn
+independently: Q separates into a translation and a rotation term, so this is the same
+distribution as a joint draw over 6-D candidates. On a modal joystick the candidates lie in the
+plane of the current mode's two axes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from drake_sa.autonomy.approach import desired_deflection
+from drake_sa.autonomy.grasps import PRE_GRASP_STANDOFF
+from drake_sa.autonomy.huber import REFERENCE_PARAMS, HuberParams, huber_slope, huber_value
+from drake_sa.common.rotations import axis_angle
+from drake_sa.humans.joystick import clip_norm
+
+_log = logging.getLogger(__name__)
+
+#: Twist indices of the rotation and translation parts of a deflection, [ω, v].
+ROTATION_AXES = (0, 1, 2)
+TRANSLATION_AXES = (3, 4, 5)
+#: Axis groups that saturate separately on a full (non-modal) 6-axis input.
+FULL_GROUPS = (ROTATION_AXES, TRANSLATION_AXES)
+
+#: The Kinova 2-axis joystick's modes (DESIGN §2.6) as twist indices: (x, y), (z, yaw),
+#: (pitch, roll); roll, pitch and yaw are about the world x, y and z axes.
+MODE_AXES = ((3, 4), (5, 2), (1, 0))
+MODE_NAMES = ("x-y", "z-yaw", "pitch-roll")
+#: The ``mode`` reported for a user without a modal joystick (all six axes at once).
+NO_MODE = -1
+#: The mode a Kinova joystick starts in (translation).
+INITIAL_MODE = 0
+#: A modal user leaves its mode only when another would reduce the cost at least this many times
+#: more. Our choice: with 1 (switch as soon as another mode is better) a user whose error is
+#: balanced between two modes switches back and forth every few decisions, paying the switch time
+#: each time; with 2 each round of switches shrinks the remaining error about fourfold.
+MODE_SWITCH_ADVANTAGE = 2.0
+
+#: Proposals per axis group in the importance resampling of the Boltzmann choice (our choice:
+#: the proposals are close to the target distribution, so the weights are nearly even).
+NUM_CANDIDATES = 16
+
+
+# --------------------------------------------------------------------------------------------
+# Targets and the scripted law
+# --------------------------------------------------------------------------------------------
+
+def scripted_deflection(p: np.ndarray, R: np.ndarray, p_T: np.ndarray, R_T: np.ndarray,
+                        linear_gain: float, angular_gain: float) -> np.ndarray:
+    """Joystick deflection [ω, v] proportional to the pose error, saturating at full scale.
+
+    Translation and rotation saturate separately, each by its norm, so the hand moves along the
+    straight line to the target and turns about the error axis.
+    """
+    axis, angle = axis_angle(R_T @ R.T)
+    return np.concatenate([clip_norm(angular_gain * angle * axis, 1.0),
+                           clip_norm(linear_gain * (p_T - p), 1.0)])
+
+
+def saturate(deflection: np.ndarray, groups: Sequence[Sequence[int]],
+             speed: float) -> np.ndarray:
+    """Each group of axes clipped to Euclidean norm ``speed``; axes in no group are zero.
+
+    This is a stick that saturates at ``speed`` of full scale: translation and rotation are two
+    groups on a 6-axis input, a modal joystick's two axes are one group.
+    """
+    deflection = np.asarray(deflection, dtype=float)
+    out = np.zeros(6)
+    for axes in groups:
+        axes = list(axes)
+        out[axes] = clip_norm(deflection[axes], speed)
+    return out
+
+
+def stack_targets(p_per_goal: Sequence[np.ndarray], R_per_goal: Sequence[np.ndarray]
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """All goals' targets stacked: p_WT (T, 3), R_WT (T, 3, 3) and goal_of_target (T,)."""
+    p_WT = np.concatenate([np.reshape(p, (-1, 3)) for p in p_per_goal])
+    R_WT = np.concatenate([np.reshape(R, (-1, 3, 3)) for R in R_per_goal])
+    goal_of_target = np.concatenate([np.full(len(np.reshape(p, (-1, 3))), g)
+                                     for g, p in enumerate(p_per_goal)]).astype(int)
+    return p_WT, R_WT, goal_of_target
+
+
+# --------------------------------------------------------------------------------------------
+# Q-values of many candidate deflections toward one target
+# --------------------------------------------------------------------------------------------
+
+def _rotations_from_rotvecs(phi: np.ndarray) -> np.ndarray:
+    """Rodrigues' formula for a stack of rotation vectors (K, 3) → (K, 3, 3).
+
+    The same formula as :func:`drake_sa.common.rotations.rotation_from_rotvec`, vectorised, because the
+    user scores dozens of candidates every control period.
+    """
+    phi = np.asarray(phi, dtype=float).reshape(-1, 3)
+    angle = np.sqrt(np.einsum("ki,ki->k", phi, phi))
+    K = np.zeros((len(phi), 3, 3))
+    K[:, 0, 1], K[:, 0, 2] = -phi[:, 2], phi[:, 1]
+    K[:, 1, 0], K[:, 1, 2] = phi[:, 2], -phi[:, 0]
+    K[:, 2, 0], K[:, 2, 1] = -phi[:, 1], phi[:, 0]
+    # sin θ/θ and (1 − cos θ)/θ² = ½·(sin(θ/2)/(θ/2))², both 1 and ½ at θ = 0 (np.sinc is the
+    # same but several times slower on small arrays).
+    nonzero = angle > 0.0
+    safe = np.where(nonzero, angle, 1.0)
+    a = np.where(nonzero, np.sin(safe) / safe, 1.0)
+    half = np.where(nonzero, np.sin(0.5 * safe) / (0.5 * safe), 1.0)
+    return np.eye(3) + a[:, None, None] * K + (0.5 * half * half)[:, None, None] * (K @ K)
+
+
+def _angles_to(R: np.ndarray, R_T: np.ndarray) -> np.ndarray:
+    """Angle θ ∈ [0, π] of Rᵀ·R_T for a stack R (K, 3, 3) and one R_T, shape (K,).
+
+    atan2(sin θ, cos θ) from the antisymmetric part and the trace: accurate at 0 and at π, as
+    :func:`drake_sa.common.rotations.rotation_angle` is, at a fraction of its cost on small stacks.
+    """
+    M = np.einsum("kji,jl->kil", R, R_T)
+    cos = 0.5 * (np.einsum("kii->k", M) - 1.0)
+    vee = np.stack([M[:, 2, 1] - M[:, 1, 2], M[:, 0, 2] - M[:, 2, 0], M[:, 1, 0] - M[:, 0, 1]],
+                   axis=-1)
+    return np.arctan2(0.5 * np.sqrt(np.einsum("ki,ki->k", vee, vee)), cos)
+
+
+def candidate_q_values(p: np.ndarray, R: np.ndarray, deflections: np.ndarray,
+                       scaling: np.ndarray, p_T: np.ndarray, R_T: np.ndarray,
+                       params: HuberParams = REFERENCE_PARAMS) -> np.ndarray:
+    """Q(x, u) = C(x) + V(x′) of one target for each deflection (K, 6), shape (K,).
+
+    Equal (to round-off) to :func:`drake_sa.autonomy.huber.q_values` of the twist ``deflection · scaling``
+    for each row, vectorised over the candidates instead of the targets.
+    """
+    twists = np.atleast_2d(np.asarray(deflections, dtype=float)) * np.asarray(scaling)
+    p = np.asarray(p, dtype=float)
+    R = np.asarray(R, dtype=float)
+    p_T = np.asarray(p_T, dtype=float)
+    R_T = np.asarray(R_T, dtype=float)
+    offsets = p[None, :] + twists[:, 3:] * params.dt_la - p_T[None, :]
+    d_next = np.sqrt(np.einsum("ki,ki->k", offsets, offsets))
+    theta_next = _angles_to(_rotations_from_rotvecs(twists[:, :3] * params.dt_la) @ R, R_T)
+    d = float(np.linalg.norm(p - p_T))
+    theta = float(_angles_to(R[None], R_T)[0])
+    cost = params.dt_la * (huber_slope(d, params.c, params.delta, params.k)
+                           + params.w_r * huber_slope(theta, params.c_r, params.delta_r,
+                                                      params.k_r))
+    return cost + (huber_value(d_next, params.c, params.delta, params.k)
+                   + params.w_r * huber_value(theta_next, params.c_r, params.delta_r,
+                                              params.k_r))
+
+
+# --------------------------------------------------------------------------------------------
+# Boltzmann choice of direction
+# --------------------------------------------------------------------------------------------
+
+def sample_directions(mean: np.ndarray, kappa: float, rng: np.random.Generator,
+                      size: int) -> np.ndarray:
+    """``size`` unit vectors (size, n) from the von Mises–Fisher distribution ∝ exp(κ·μ·x).
+
+    n = 2 (von Mises on the circle) or n = 3 (Wood's closed form on the sphere). κ = 0 is
+    uniform; κ = ∞ returns μ itself.
+    """
+    mean = np.asarray(mean, dtype=float)
+    mean = mean / np.linalg.norm(mean)
+    n = mean.size
+    if math.isinf(kappa):
+        return np.tile(mean, (size, 1))
+    if n == 2:
+        angle = rng.vonmises(0.0, kappa, size)
+        normal = np.array([-mean[1], mean[0]])
+        return np.cos(angle)[:, None] * mean + np.sin(angle)[:, None] * normal
+    if n != 3:
+        raise ValueError(f"directions in 2 or 3 dimensions only, got {n}")
+    xi = 1.0 - rng.random(size)  # in (0, 1], so the logarithm below is finite
+    if kappa > 0.0:
+        # Inverse CDF of w = μ·x, whose density on [−1, 1] is ∝ exp(κ·w) in 3D.
+        w = 1.0 + np.log(xi + (1.0 - xi) * np.exp(-2.0 * kappa)) / kappa
+    else:
+        w = 2.0 * xi - 1.0
+    w = np.clip(w, -1.0, 1.0)
+    tangent = rng.standard_normal((size, 3))
+    tangent -= (tangent @ mean)[:, None] * mean
+    tangent /= np.linalg.norm(tangent, axis=-1, keepdims=True)
+    return w[:, None] * mean + np.sqrt(1.0 - w * w)[:, None] * tangent
+
+
+def boltzmann_group(p: np.ndarray, R: np.ndarray, base: np.ndarray, axes: Sequence[int],
+                    rationality: float, rng: np.random.Generator, scaling: np.ndarray,
+                    p_T: np.ndarray, R_T: np.ndarray, params: HuberParams = REFERENCE_PARAMS,
+                    num_candidates: int = NUM_CANDIDATES) -> np.ndarray:
+    """``base`` with the direction of its ``axes`` drawn from the normalised Boltzmann choice.
+
+    ``base`` holds the optimal (scripted, saturated) deflection u*; the result keeps the norm of
+    u* on ``axes`` and the other axes of ``base`` unchanged. The choice is p ∝ exp(−β·r) with the
+    regret r = (Q(u) − Q(u*)) / (Q(0) − Q(u*)) (module docstring), sampled by importance
+    resampling from ``num_candidates`` von Mises–Fisher proposals of concentration β.
+    """
+    axes = list(axes)
+    base = np.asarray(base, dtype=float)
+    magnitude = float(np.linalg.norm(base[axes]))
+    if magnitude == 0.0 or math.isinf(rationality):
+        return base.copy()
+    mean = base[axes] / magnitude
+    directions = sample_directions(mean, rationality, rng, num_candidates)
+    candidates = np.tile(base, (num_candidates + 2, 1))
+    candidates[0, axes] = 0.0  # doing nothing on these axes: the regret's reference
+    candidates[2:, axes] = magnitude * directions
+    q = candidate_q_values(p, R, candidates, scaling, p_T, R_T, params)
+    stakes = q[0] - q[1]
+    if not stakes > 0.0:
+        # u* makes no progress (it only happens at the target): nothing to prefer, so the plain
+        # proposal is the draw.
+        return candidates[2]
+    regret = (q[2:] - q[1]) / stakes
+    log_weight = -rationality * (regret - (1.0 - directions @ mean))
+    weight = np.exp(log_weight - np.max(log_weight))
+    return candidates[2 + rng.choice(num_candidates, p=weight / np.sum(weight))]
+
+
+# --------------------------------------------------------------------------------------------
+# Modal joystick
+# --------------------------------------------------------------------------------------------
+
+def mode_deflections(desired: np.ndarray, speed: float) -> np.ndarray:
+    """The best deflection in each mode (3, 6): ``desired`` on the mode's two axes, saturated."""
+    return np.stack([saturate(desired, [axes], speed) for axes in MODE_AXES])
+
+
+def mode_cost_reductions(p: np.ndarray, R: np.ndarray, desired: np.ndarray, speed: float,
+                         scaling: np.ndarray, p_T: np.ndarray, R_T: np.ndarray,
+                         params: HuberParams = REFERENCE_PARAMS) -> np.ndarray:
+    """Q(x, 0) − Q(x, u_m) for each mode's best deflection u_m, shape (3,)."""
+    candidates = np.vstack([np.zeros((1, 6)), mode_deflections(desired, speed)])
+    q = candidate_q_values(p, R, candidates, scaling, p_T, R_T, params)
+    return q[0] - q[1:]
+
+
+def choose_mode(current: int, reductions: np.ndarray,
+                advantage: float = MODE_SWITCH_ADVANTAGE) -> int:
+    """The mode to use next: the one with the largest cost reduction, if it beats the current
+    mode's by the factor ``advantage`` (≥ 1); otherwise the current mode. Without a current mode
+    (:data:`NO_MODE`) the best one."""
+    reductions = np.asarray(reductions, dtype=float)
+    best = int(np.argmax(reductions))
+    if current == NO_MODE:
+        return best
+    if best == current or not reductions[best] > 0.0:
+        return current
+    if reductions[best] > advantage * max(float(reductions[current]), 0.0):
+        return best
+    return current
+
+
+# --------------------------------------------------------------------------------------------
+# Pauses, reaction delay, change of mind
+# --------------------------------------------------------------------------------------------
+
+def pause_step(paused_until: float, t: float, dt: float, rate: float, mean_duration: float,
+               u_start: float, u_duration: float) -> tuple[float, bool]:
+    """One decision of the pause process: (new paused_until, paused now).
+
+    Pauses start as a Poisson process of ``rate`` [1/s] during active time and last an
+    exponential time of mean ``mean_duration``, so in the long run the user is paused a fraction
+    rate·D / (1 + rate·D) of the time. ``u_start`` and ``u_duration`` are uniforms in [0, 1) drawn
+    by the caller every decision (so the draws that follow do not depend on whether a pause began).
+    """
+    if t < paused_until:
+        return paused_until, True
+    if rate > 0.0 and u_start < -math.expm1(-rate * dt):
+        return t - mean_duration * math.log1p(-u_duration), True
+    return paused_until, False
+
+
+def reaction_steps(reaction_time: float, period: float) -> int:
+    """The reaction delay as a whole number of decision periods (rounded)."""
+    steps = int(round(reaction_time / period))
+    if abs(steps * period - reaction_time) > 1e-9:
+        _log.info("user: reaction_time %.4g s is not a multiple of the period %.4g s; using %.4g s",
+                  reaction_time, period, steps * period)
+    return steps
+
+
+def change_of_mind_goal(name: str, goal_names: Sequence[str] | None, true_goal: int,
+                        num_goals: int, rng: np.random.Generator) -> int:
+    """The goal a user switches to: ``name``, or (empty name) one of the others drawn by ``rng``."""
+    if name:
+        if goal_names is None or name not in goal_names:
+            raise ValueError(f"change_of_mind_goal '{name}' is not one of the goals {goal_names}")
+        return list(goal_names).index(name)
+    others = [g for g in range(num_goals) if g != true_goal]
+    if not others:
+        raise ValueError("a change of mind needs at least two goals")
+    return int(rng.choice(others))
+
+
+# --------------------------------------------------------------------------------------------
+# One decision of the noisy user
+# --------------------------------------------------------------------------------------------
+
+@dataclasses.dataclass(frozen=True)
+class NoisyUserParams:
+    """The numbers of a simulated user; their meaning and defaults are those of the scenario's
+    ``user:`` fields of the same names (:class:`drake_sa.sim.scenario.UserConfig`).
+
+    The first nine shape each decision (:func:`decide_deflection`); the rest are the user's delay,
+    line-up and change of mind, which the LeafSystem applies around the decisions.
+    """
+
+    rationality: float
+    speed: float
+    noise: float
+    pause_rate: float
+    pause_duration: float
+    modal: bool
+    mode_switch_time: float
+    linear_gain: float
+    angular_gain: float
+    reaction_time: float = 0.25
+    approach_standoff: float = PRE_GRASP_STANDOFF
+    change_of_mind_time: float = -1.0
+    change_of_mind_goal: str = ""
+
+
+@dataclasses.dataclass(frozen=True)
+class UserStepState:
+    """What a noisy user carries from one decision to the next (besides what it has seen)."""
+
+    mode: int = NO_MODE
+    paused_until: float = -math.inf
+    switching_until: float = -math.inf
+
+
+def decide_deflection(state: UserStepState, p: np.ndarray, R: np.ndarray, p_T: np.ndarray,
+                      R_T: np.ndarray, t: float, dt: float, user: NoisyUserParams,
+                      rng: np.random.Generator, scaling: np.ndarray,
+                      params: HuberParams = REFERENCE_PARAMS
+                      ) -> tuple[np.ndarray, UserStepState]:
+    """One decision of the noisy user at time t, from the pose (p, R) it sees.
+
+    In order: a pause (zero deflection), an ongoing mode switch (zero), the choice of mode (a
+    switch starts ``mode_switch_time`` of zero input), the Boltzmann choice of direction at the
+    scripted magnitude saturated at ``speed``, Gaussian noise of standard deviation ``noise`` on
+    the axes the user can deflect, and saturation again. Returns the deflection and the new state.
+    """
+    u_start, u_duration = rng.random(2)  # always drawn, so later draws stay aligned
+    paused_until, paused = pause_step(state.paused_until, t, dt, user.pause_rate,
+                                      user.pause_duration, u_start, u_duration)
+    state = dataclasses.replace(state, paused_until=paused_until)
+    if paused or t < state.switching_until:
+        return np.zeros(6), state
+
+    desired = desired_deflection(p, R, p_T, R_T, user.linear_gain, user.angular_gain)
+    if user.modal:
+        reductions = mode_cost_reductions(p, R, desired, user.speed, scaling, p_T, R_T, params)
+        mode = choose_mode(state.mode, reductions)
+        if mode != state.mode:
+            state = dataclasses.replace(state, mode=mode,
+                                        switching_until=t + user.mode_switch_time)
+            if user.mode_switch_time > 0.0:
+                return np.zeros(6), state
+        groups = [MODE_AXES[state.mode]]
+    else:
+        groups = list(FULL_GROUPS)
+
+    deflection = saturate(desired, groups, user.speed)
+    for axes in groups:
+        deflection = boltzmann_group(p, R, deflection, axes, user.rationality, rng, scaling,
+                                     p_T, R_T, params)
+    active = [i for axes in groups for i in axes]
+    deflection[active] += user.noise * rng.standard_normal(len(active))
+    return saturate(deflection, groups, user.speed), state

@@ -1,0 +1,1 @@
+"""LeafSystems of the person: JoystickUserModel, SimulatedEyes, HeadPoseSource, MeshcatJoystick, JoystickInput."""

@@ -1,0 +1,180 @@
+"""The one place that assembles a trial's diagram from a scenario and a condition.
+
+Station (plant, servo, differential IK, optionally the head and its world camera) + the user
+(simulated, or a person at Meshcat) + the joystick gate + the gaze pipeline + the goal belief
++ the assistance + Meshcat decorations + the loggers that trial.py turns into traces.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+from pydrake.geometry import Meshcat, MeshcatVisualizer
+from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
+from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
+
+from drake_sa.sim.gaze_pipeline import GazePorts, add_gaze_pipeline
+from drake_sa.autonomy.goal_policy import TargetSet
+from drake_sa.autonomy.huber import FIX_MAGNITUDE_PARAMS, REFERENCE_PARAMS, HuberParams
+from drake_sa.humans.joystick import joystick_scaling
+from drake_sa.errors import ScenarioError
+from drake_sa.sim.conditions import Condition, UserKind
+from drake_sa.sim.scenario import Scenario, user_params
+from drake_sa.common.seeding import random_stream
+from drake_sa.sim.station import Station, build_station
+from drake_sa.autonomy.systems.assistance_controller import AssistanceController
+from drake_sa.sim.systems.belief_display import BeliefDisplay
+from drake_sa.autonomy.systems.goal_belief_estimator import GoalBeliefEstimator
+from drake_sa.autonomy.systems.goal_evaluator import GoalEvaluator
+from drake_sa.humans.systems.meshcat_joystick import MeshcatJoystick
+from drake_sa.humans.systems.joystick_input import JoystickInput
+from drake_sa.humans.systems.joystick_user_model import JoystickUserModel
+
+
+
+@dataclasses.dataclass
+class TrialDiagram:
+    """The built diagram of one trial and what running it needs."""
+
+    diagram: Diagram
+    station: Station
+    condition: str
+    #: Index into ``station.goals`` of the user's (private) goal.
+    true_goal: int
+    logs: dict[str, VectorLogSink]
+    visualizer: MeshcatVisualizer | None
+    gaze: GazePorts | None = None
+
+
+def user_goal_index(scenario: Scenario) -> int:
+    """The user's goal: the scenario's, or one drawn from the seed."""
+    names = [g.object for g in scenario.goals]
+    if scenario.user.goal:
+        return names.index(scenario.user.goal)
+    return int(random_stream(scenario.seed, "user_goal").integers(len(names)))
+
+
+def build_diagram(scenario: Scenario, condition: str = "teleop",
+                  meshcat: Meshcat | None = None, video_path: Path | None = None) -> TrialDiagram:
+    """Builds the whole trial diagram: station, user, command path, gaze and loggers.
+
+    ``video_path``, with a gaze condition and detected fiducials, records the heat-map video.
+    """
+    try:
+        condition = Condition.parse(condition)
+    except ValueError as e:
+        raise ScenarioError(f"condition: {e}") from None
+    with_gaze = condition.uses_gaze
+    # A recording brings its own head and world camera; only simulated gaze needs them built.
+    station = build_station(scenario, meshcat,
+                            with_gaze and scenario.gaze.source == "simulated")
+    builder = DiagramBuilder()
+    builder.AddNamedSystem("station", station.diagram)
+    true_goal = user_goal_index(scenario)
+    period = scenario.controller.control_period
+    targets = TargetSet.stack([(g.p_WT, g.R_WT) for g in station.goals])
+    scaling = joystick_scaling(scenario.controller.max_linear_speed,
+                               scenario.controller.max_angular_speed)
+
+    if scenario.user.kind == UserKind.MESHCAT:
+        if meshcat is None:
+            raise ScenarioError("user.kind: a Meshcat user needs Meshcat (drop --no-meshcat)")
+        user = builder.AddNamedSystem("user", MeshcatJoystick(meshcat, period))
+    else:
+        user = builder.AddNamedSystem("user", JoystickUserModel(
+            targets.p_WT, targets.R_WT, user_params(scenario.user),
+            scripted=scenario.user.kind == UserKind.SCRIPTED, goal_of_target=targets.goal_of_target,
+            true_goal=true_goal, goal_names=[g.name for g in station.goals], period=period,
+            scaling=scaling, seed=scenario.seed))
+    joystick = builder.AddNamedSystem("joystick", JoystickInput(scaling, period))
+    X_WE = station.diagram.GetOutputPort("X_WE")
+    if user.num_input_ports():  # a simulated user watches the hand; a person watches Meshcat
+        builder.Connect(X_WE, user.GetInputPort("X_WE"))
+    builder.Connect(user.GetOutputPort("deflection"), joystick.GetInputPort("deflection"))
+    user_twist = joystick.GetOutputPort("V_WE_user")
+
+    # The belief runs in every condition, so each trial's trace shows what the robot would infer.
+    controller_config, belief_config = scenario.controller, scenario.belief
+    gaze = None
+    if with_gaze:
+        gaze = add_gaze_pipeline(
+            builder, scenario, station, X_WE, user_twist,
+            user.GetOutputPort("goal") if user.HasOutputPort("goal") else None, true_goal,
+            meshcat, video_path)
+    def add_evaluator(name: str, params: HuberParams) -> OutputPort:
+        evaluator = builder.AddNamedSystem(name, GoalEvaluator(
+            targets, params, controller_config.aggregate, controller_config.softmin_temperature))
+        builder.Connect(X_WE, evaluator.GetInputPort("X_WE"))
+        builder.Connect(user_twist, evaluator.GetInputPort("V_WE_user"))
+        return evaluator.GetOutputPort("goal_evaluation")
+
+    # One evaluation of every goal per tick serves the belief and the assistance.
+    goal_evaluation = add_evaluator("goal_evaluator", REFERENCE_PARAMS)
+    estimator = builder.AddNamedSystem("belief", GoalBeliefEstimator(
+        len(station.goals), period, beta=belief_config.beta, cap=belief_config.cap,
+        floor=belief_config.floor, hazard_rate=belief_config.hazard_rate,
+        living_reward=belief_config.living_reward, dt_la=REFERENCE_PARAMS.dt_la,
+        evidence={"gaze": scenario.gaze.gaze_weight} if with_gaze else None,
+        # Gaze alone: the joystick still drives the arm but tells the belief nothing.
+        joystick_weight=0.0 if condition == "gaze_only" else scenario.gaze.joystick_weight))
+    builder.Connect(goal_evaluation, estimator.GetInputPort("goal_evaluation"))
+    if gaze is not None:
+        builder.Connect(gaze.log_gaze_belief, estimator.GetInputPort("log_likelihood_gaze"))
+    belief = estimator.GetOutputPort("belief")
+
+    if condition == "teleop":
+        command = user_twist
+        assist = builder.AddNamedSystem("no_assistance", ConstantVectorSource(np.zeros(6)))
+        assist_twist = assist.get_output_port()
+    else:
+        controller = builder.AddNamedSystem("assistance", AssistanceController(
+            targets, scaling, condition.policy, alpha=controller_config.alpha,
+            fix_magnitude=controller_config.fix_magnitude, true_goal=true_goal))
+        # The fix-magnitude variant's assistance has constants of its own.
+        assist_evaluation = (add_evaluator("assist_goal_evaluator", FIX_MAGNITUDE_PARAMS)
+                             if controller_config.fix_magnitude else goal_evaluation)
+        builder.Connect(X_WE, controller.GetInputPort("X_WE"))
+        builder.Connect(user_twist, controller.GetInputPort("V_WE_user"))
+        builder.Connect(belief, controller.GetInputPort("belief"))
+        builder.Connect(assist_evaluation, controller.GetInputPort("goal_evaluation"))
+        command = controller.GetOutputPort("V_WE_command")
+        assist_twist = controller.GetOutputPort("V_WE_assist")
+    builder.Connect(command, station.diagram.GetInputPort("V_WE_command"))
+    if meshcat is not None:
+        tops = np.array([[*g.geometry.p_WG[:2], g.geometry.top_z] for g in station.goals])
+        display = builder.AddNamedSystem("belief_display", BeliefDisplay(
+            meshcat, [g.name for g in station.goals], tops))
+        builder.Connect(belief, display.GetInputPort("belief"))
+        builder.Connect(X_WE, display.GetInputPort("X_WE"))
+        builder.Connect(user_twist, display.GetInputPort("V_WE_user"))
+        builder.Connect(assist_twist, display.GetInputPort("V_WE_assist"))
+
+    def log(name: str, port) -> VectorLogSink:
+        sink = builder.AddNamedSystem(f"log_{name}", VectorLogSink(port.size(), period))
+        builder.Connect(port, sink.get_input_port())
+        return sink
+
+    logs = {
+        "ee_pose": log("ee_pose", station.diagram.GetOutputPort("ee_pose")),
+        "robot_state": log("robot_state", station.diagram.GetOutputPort("robot_state")),
+        "user": log("user", user_twist),
+        "command": log("command", command),
+        "belief": log("belief", belief),
+    }
+    if gaze is not None:
+        logs["gaze_belief"] = log("gaze_belief", gaze.gaze_belief)
+    if gaze is not None and gaze.gaze_label is not None:
+        sink = builder.AddNamedSystem("log_gaze_label", VectorLogSink(1, 1.0 / scenario.gaze.fps))
+        builder.Connect(gaze.gaze_label, sink.get_input_port())
+        logs["gaze_label"] = sink
+    diagram = builder.Build()
+    diagram.set_name(f"drake_sa_{condition}")
+    visualizer = None
+    if meshcat is not None:
+        visualizer = next(s for s in station.diagram.GetSystems()
+                          if isinstance(s, MeshcatVisualizer))
+    return TrialDiagram(diagram, station, condition, true_goal, logs, visualizer, gaze)
+
+

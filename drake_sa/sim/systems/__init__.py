@@ -1,0 +1,1 @@
+"""LeafSystems of the station and its displays: EndEffectorPose, TwistToPoseTarget, BeliefDisplay, GazeDisplay, GazeHeatmapRecorder."""

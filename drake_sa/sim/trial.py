@@ -1,0 +1,164 @@
+"""One trial: the diagram for a condition, simulated, with its trace and metrics."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+from pydrake.geometry import Meshcat
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import Context, EventStatus
+
+from drake_sa.sim.diagram import TrialDiagram, build_diagram
+from drake_sa.humans.eye_params import GazeLabel, TARGETS
+from drake_sa.humans.joystick import joystick_scaling
+from drake_sa.evaluation.metrics import (accuracy_at, active_fraction, at_goal, completion_time,
+                              fixation_goal_share, input_integral, stabilization_time)
+from drake_sa.sim.scenario import Scenario
+
+_ARM_JOINTS = 7
+
+
+@dataclasses.dataclass
+class TrialResult:
+    metrics: dict
+    trace_header: list[str]
+    trace: np.ndarray
+
+
+def run_trial(scenario: Scenario, condition: str = "teleop", meshcat: Meshcat | None = None,
+              realtime_rate: float = 0.0, video_path: Path | None = None) -> TrialResult:
+    """Simulates one trial until success or the time limit and returns its metrics and trace."""
+    trial = build_diagram(scenario, condition, meshcat, video_path)
+    station = trial.station
+    simulator = Simulator(trial.diagram)
+    context = simulator.get_mutable_context()
+    station.initialize(context)
+    station_context = station.diagram.GetMyContextFromRoot(context)
+    X_WE_port = station.diagram.GetOutputPort("X_WE")
+    plant_context = station.plant.GetMyContextFromRoot(context)
+    user_system = trial.diagram.GetSubsystemByName("user")
+    user_context = user_system.GetMyContextFromRoot(context)
+    # The user's goal of the moment: it differs from the initial one after a change of mind. A
+    # person at Meshcat keeps the goal the scenario (or the seed) gave them.
+    if user_system.HasOutputPort("goal"):
+        def current_goal() -> int:
+            return int(user_system.GetOutputPort("goal").Eval(user_context)[0])
+    else:
+        def current_goal() -> int:
+            return trial.true_goal
+    outcome = {"success_time": None, "diverged": False}
+
+    def monitor(root_context: Context) -> EventStatus:
+        # Every body, not only the arm: an object knocked into a spin can blow up alone.
+        if not np.all(np.isfinite(station.plant.GetPositionsAndVelocities(plant_context))):
+            outcome["diverged"] = True
+            return EventStatus.ReachedTermination(trial.diagram, "the simulation went NaN")
+        X_WE = X_WE_port.Eval(station_context)
+        goal = station.goals[current_goal()]
+        if at_goal(X_WE.translation(), X_WE.rotation().matrix(), goal.p_WT, goal.R_WT,
+                   scenario.success_distance, scenario.success_angle):
+            outcome["success_time"] = root_context.get_time()
+            return EventStatus.ReachedTermination(trial.diagram, "the hand reached its goal")
+        return EventStatus.Succeeded()
+
+    simulator.set_monitor(monitor)
+    simulator.set_target_realtime_rate(realtime_rate)
+    if trial.visualizer is not None:
+        trial.visualizer.StartRecording()
+    wall_start = time.perf_counter()
+    simulator.Initialize()
+    try:
+        simulator.AdvanceTo(scenario.duration)
+    finally:
+        if trial.gaze is not None and trial.gaze.recorder is not None:
+            trial.gaze.recorder.close()
+    wall_time = time.perf_counter() - wall_start
+    if trial.visualizer is not None:
+        trial.visualizer.StopRecording()
+        trial.visualizer.PublishRecording()
+
+    logs = {name: sink.FindLog(context) for name, sink in trial.logs.items()}
+    times = logs["user"].sample_times()
+    user = logs["user"].data().T
+    beliefs = logs["belief"].data().T
+    period = scenario.controller.control_period
+    scaling = joystick_scaling(scenario.controller.max_linear_speed,
+                               scenario.controller.max_angular_speed)
+    final_goal = current_goal()
+    stabilized = stabilization_time(times, beliefs, final_goal)
+    joystick = trial.diagram.GetSubsystemByName("joystick")
+    rejected = joystick.GetOutputPort("rejected_count").Eval(
+        joystick.GetMyContextFromRoot(context))[0]
+    metrics = {
+        "condition": condition,
+        "seed": scenario.seed,
+        "goal": station.goals[final_goal].name,
+        "initial_goal": station.goals[trial.true_goal].name,
+        "success": outcome["success_time"] is not None,
+        "completion_time_s": completion_time(times, user, outcome["success_time"]),
+        "sim_time_s": context.get_time(),
+        "wall_time_s": wall_time,
+        "diverged": outcome["diverged"],
+        "rejected_joystick_samples": int(rejected),
+        "active_fraction": active_fraction(user),
+        "input_integral": input_integral(user / scaling, period),
+        "stabilization_time_s": stabilized,
+        "stabilization_fraction": (None if stabilized is None
+                                   else stabilized / context.get_time()),
+        "accuracy_at": accuracy_at(times, beliefs, final_goal),
+        "p_true_final": float(beliefs[-1, final_goal]),
+    }
+    if trial.gaze is not None:
+        metrics.update(_gaze_metrics(trial, context, logs))
+    header, trace = _trace(logs, [g.name for g in station.goals])
+    return TrialResult(metrics, header, trace)
+
+
+def _gaze_metrics(trial: TrialDiagram, context: Context, logs: dict) -> dict:
+    """The gaze's own figures: what share of fixations fell on the goal, and bad frames."""
+    def value(port) -> float:
+        return float(port.Eval(port.get_system().GetMyContextFromRoot(context))[0])
+
+    metrics = {"gaze_rejected_frames": int(value(trial.gaze.rejected_frames)),
+               "unknown_markers": int(value(trial.gaze.unknown_markers))}
+    if "gaze_label" in logs:  # the simulated eyes know what they looked at; a recording doesn't
+        labels = logs["gaze_label"].data()[0]
+        metrics["goal_fixation_share"] = fixation_goal_share(
+            labels, int(GazeLabel.GOAL), tuple(int(t) for t in TARGETS))
+        metrics["gaze_frames"] = int(labels.size)
+    return metrics
+
+
+def _trace(logs: dict, goal_names: list[str]) -> tuple[list[str], np.ndarray]:
+    """The trace table: time, end-effector pose, arm joint positions, commands, belief."""
+    axes = ["wx", "wy", "wz", "vx", "vy", "vz"]
+    header = (["t", "ee_x", "ee_y", "ee_z", "ee_qw", "ee_qx", "ee_qy", "ee_qz"]
+              + [f"q{i + 1}" for i in range(_ARM_JOINTS)]
+              + [f"user_{a}" for a in axes] + [f"command_{a}" for a in axes]
+              + [f"p_{name}" for name in goal_names]
+              + ([f"gaze_p_{name}" for name in goal_names] if "gaze_belief" in logs else []))
+    control_logs = [log for name, log in logs.items() if name != "gaze_label"]
+    n = min(log.sample_times().size for log in control_logs)
+    columns = [logs["user"].sample_times()[:n, None], logs["ee_pose"].data().T[:n],
+               logs["robot_state"].data().T[:n, :_ARM_JOINTS], logs["user"].data().T[:n],
+               logs["command"].data().T[:n], logs["belief"].data().T[:n]]
+    if "gaze_belief" in logs:
+        columns.append(logs["gaze_belief"].data().T[:n])
+    return header, np.hstack(columns)
+
+
+def write_outputs(result: TrialResult, out_dir: Path, meshcat: Meshcat | None) -> None:
+    """Writes metrics.json, trace.csv and (with Meshcat) the replayable recording.html."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "metrics.json").write_text(json.dumps(result.metrics, indent=2) + "\n")
+    with open(out_dir / "trace.csv", "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(result.trace_header)
+        writer.writerows([f"{v:.6g}" for v in row] for row in result.trace)
+    if meshcat is not None:
+        (out_dir / "recording.html").write_text(meshcat.StaticHtml())

@@ -1,0 +1,1 @@
+"""The paper's study: planning the trials, running them (process pool or Ray, journaled), reporting."""

@@ -1,0 +1,271 @@
+"""The study's results: trials.csv, p_true.csv, summary.json / summary.md and the PNG plots.
+
+Everything here is computed from the trial rows alone (no wall-clock figures, no paths), so two
+runs of one study give byte-identical summaries whatever ran the trials.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from drake_sa.evaluation import plots
+from drake_sa.common.seeding import random_stream
+from drake_sa.sim.conditions import REFERENCE_CONDITION
+from drake_sa.study.plan import ACCURACY_FRACTIONS, StudyConfig
+from drake_sa.evaluation.statistics import CURVE_POINTS, Interval, bootstrap_interval, describe
+
+#: Continuous metrics summarised per condition (median, IQR) and compared pair by pair.
+CONTINUOUS_METRICS = ("completion_time_s", "active_fraction", "input_integral",
+                      "stabilization_fraction")
+#: Metrics compared with the reference condition, pair by pair (success as 0/1).
+PAIRED_METRICS = ("success",) + CONTINUOUS_METRICS
+
+
+def metric_value(row: dict, metric: str) -> float:
+    """A row's metric as a number; NaN when it has none.
+
+    A trial whose belief never settled on its goal counts as stabilising at the very end
+    (fraction 1), so that the worst outcome is not dropped from the median; a failed trial has
+    no completion time (NaN), so completion times compare successful trials only.
+    """
+    value = row.get(metric)
+    if metric == "stabilization_fraction" and value is None and not row.get("error"):
+        return 1.0
+    if value is None or value == "":
+        return math.nan
+    return float(value)
+
+
+def condition_summary(rows: list[dict]) -> dict:
+    """Per-condition figures: success rate, the continuous metrics' quartiles, accuracies."""
+    ok = [r for r in rows if not r.get("error")]
+    summary = {"trials": len(rows), "errors": len(rows) - len(ok),
+               "diverged": sum(1 for r in ok if r.get("diverged")),
+               "success_rate": _rate([r["success"] for r in ok])}
+    for metric in CONTINUOUS_METRICS:
+        summary[metric] = describe([metric_value(r, metric) for r in ok])
+    summary["accuracy_at"] = {f: _rate([r[f"accuracy_at_{f}"] for r in ok])
+                              for f in ACCURACY_FRACTIONS}
+    summary["p_true_at"] = {f: describe([metric_value(r, f"p_true_at_{f}") for r in ok])
+                            for f in ACCURACY_FRACTIONS}
+    summary["p_true_final"] = describe([metric_value(r, "p_true_final") for r in ok])
+    if any("goal_fixation_share" in r for r in ok):
+        summary["goal_fixation_share"] = describe(
+            [metric_value(r, "goal_fixation_share") for r in ok])
+    return summary
+
+
+def _rate(flags: list) -> float:
+    return float(np.mean([bool(f) for f in flags])) if flags else math.nan
+
+
+def paired_comparison(rows: list[dict], reference: list[dict], rng_name: str,
+                      seed: int) -> dict[str, Interval]:
+    """Mean of (condition − reference) over the (user, scene) pairs, with bootstrap 95% CIs."""
+    by_pair = {(r["user"], r["scene"]): r for r in reference if not r.get("error")}
+    pairs = [(r, by_pair[(r["user"], r["scene"])]) for r in rows
+             if not r.get("error") and (r["user"], r["scene"]) in by_pair]
+    comparison = {}
+    for metric in PAIRED_METRICS:
+        diffs = np.array([metric_value(a, metric) - metric_value(b, metric) for a, b in pairs])
+        comparison[metric] = bootstrap_interval(diffs, random_stream(seed, f"{rng_name}/{metric}"))
+    return comparison
+
+
+def group_indices(config: StudyConfig, rows: list[dict]) -> list[tuple[float | None, list[int]]]:
+    """The study's groups of rows: one without a sweep, else one per swept value, each holding
+    every condition (a condition the sweep does not change lends its one run to every group)."""
+    if config.sweep is None:
+        return [(None, list(range(len(rows))))]
+    return [(value, [i for i, r in enumerate(rows) if r["sweep_value"] in (None, value)])
+            for value in config.sweep.values]
+
+
+def summarize(config: StudyConfig, rows: list[dict]) -> dict:
+    """summary.json's content."""
+    groups = []
+    for value, indices in group_indices(config, rows):
+        group = [rows[i] for i in indices]
+        by_condition = {c: [r for r in group if r["condition"] == c] for c in config.conditions}
+        entry = {"sweep_value": value,
+                 "conditions": {c: condition_summary(by_condition[c]) for c in config.conditions}}
+        if REFERENCE_CONDITION in by_condition:
+            entry[f"paired_vs_{REFERENCE_CONDITION}"] = {
+                c: {m: i.as_dict() for m, i in paired_comparison(
+                    by_condition[c], by_condition[REFERENCE_CONDITION],
+                    f"study/bootstrap/{value}/{c}", config.seed).items()}
+                for c in config.conditions if c != REFERENCE_CONDITION}
+        groups.append(entry)
+    sweep = config.sweep
+    return {
+        "study": {"scenario": config.scenario.name, "users": config.users,
+                  "scenes": config.scenes, "seed": config.seed,
+                  "conditions": list(config.conditions), "reference": REFERENCE_CONDITION,
+                  "localization": config.localization, "duration_s": config.duration,
+                  "sweep": None if sweep is None else {"field": sweep.field, "scope": sweep.scope,
+                                                       "values": list(sweep.values)},
+                  "trials": len(rows),
+                  "errors": sum(1 for r in rows if r.get("error")),
+                  "diverged": sum(1 for r in rows if r.get("diverged"))},
+        "groups": groups,
+    }
+
+
+# --------------------------------------------------------------------------------------------
+# Files
+# --------------------------------------------------------------------------------------------
+
+def _cell(value) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def write_trials_csv(path: Path, rows: list[dict]) -> None:
+    """One row per trial; the columns are every key any row has, in first-seen order."""
+    columns: dict[str, None] = {}
+    for row in rows:
+        columns.update(dict.fromkeys(row))
+    with open(path, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(columns)
+        writer.writerows([_cell(row.get(c)) for c in columns] for row in rows)
+
+
+def write_curves_csv(path: Path, rows: list[dict], curves: list[list[float] | None]) -> None:
+    """p(true goal) of each trial at CURVE_POINTS fractions of its duration."""
+    fractions = np.linspace(0.0, 1.0, CURVE_POINTS)
+    with open(path, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["user", "scene", "condition", "sweep_value"]
+                        + [f"{x:.2f}" for x in fractions])
+        for row, curve in zip(rows, curves):
+            if curve is not None:
+                writer.writerow([row["user"], row["scene"], row["condition"],
+                                 _cell(row["sweep_value"])] + [f"{v:.6g}" for v in curve])
+
+
+def _json_ready(value):
+    """NaN → null (JSON has no NaN), recursively."""
+    if isinstance(value, float):
+        return None if math.isnan(value) else value
+    if isinstance(value, dict):
+        return {k: _json_ready(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_json_ready(v) for v in value]
+    return value
+
+
+def write_summary_json(path: Path, summary: dict) -> None:
+    path.write_text(json.dumps(_json_ready(summary), indent=2) + "\n")
+
+
+def _f(value: float | None, digits: int = 2) -> str:
+    return "–" if value is None or (isinstance(value, float) and math.isnan(value)) \
+        else f"{value:.{digits}f}"
+
+
+def _quartiles(d: dict, digits: int = 2) -> str:
+    return f"{_f(d['median'], digits)} [{_f(d['q25'], digits)}, {_f(d['q75'], digits)}]"
+
+
+def _interval(d: dict, digits: int = 2) -> str:
+    return f"{_f(d['estimate'], digits)} [{_f(d['low'], digits)}, {_f(d['high'], digits)}]"
+
+
+def summary_markdown(summary: dict) -> str:
+    """summary.md: the per-condition table and the paired differences, per group."""
+    study = summary["study"]
+    lines = [f"# Study: {study['users']} users × {study['scenes']} scenes, seed {study['seed']}",
+             "",
+             f"Scenario `{study['scenario']}`, gaze localisation `{study['localization']}`, "
+             f"{study['trials']} trials ({study['errors']} raised errors, {study['diverged']} "
+             "went NaN and were stopped). Completion time is "
+             "over successful trials; a belief that never settles on the goal counts as "
+             "stabilising at fraction 1. Quartiles are median [25%, 75%].", ""]
+    for group in summary["groups"]:
+        if study["sweep"] is not None:
+            lines += [f"## {study['sweep']['field']} = {group['sweep_value']:g}", ""]
+        lines += ["| condition | trials | success | completion time [s] | active fraction | "
+                  "input integral [s] | stabilisation fraction | accuracy 25/50/75% | "
+                  "median p(true goal) 25/50/75% |",
+                  "|---|---|---|---|---|---|---|---|---|"]
+        for name, c in group["conditions"].items():
+            accuracy = "/".join(_f(c["accuracy_at"][f]) for f in ACCURACY_FRACTIONS)
+            p_true = "/".join(_f(c["p_true_at"][f]["median"]) for f in ACCURACY_FRACTIONS)
+            lines.append(f"| {name} | {c['trials']} | {_f(c['success_rate'])} | "
+                         f"{_quartiles(c['completion_time_s'])} | "
+                         f"{_quartiles(c['active_fraction'])} | "
+                         f"{_quartiles(c['input_integral'])} | "
+                         f"{_quartiles(c['stabilization_fraction'])} | {accuracy} | "
+                         f"{p_true} |")
+        paired = group.get(f"paired_vs_{study['reference']}")
+        if paired:
+            lines += ["", f"Paired differences, condition − {study['reference']}: mean over "
+                      "(user, scene) pairs [bootstrap 95% interval] (n pairs).", "",
+                      "| condition | success | completion time [s] | active fraction | "
+                      "input integral [s] | stabilisation fraction |",
+                      "|---|---|---|---|---|---|"]
+            for name, metrics in paired.items():
+                cells = [f"{_interval(metrics[m])} ({metrics[m]['n']})" for m in PAIRED_METRICS]
+                lines.append(f"| {name} | " + " | ".join(cells) + " |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------------------------
+# Plots
+# --------------------------------------------------------------------------------------------
+
+def plot_group(out: Path, suffix: str, conditions: tuple[str, ...], rows: list[dict],
+               curves: list[list[float] | None], title: str) -> list[Path]:
+    """p(true goal) over normalised time and completion time, per condition."""
+    p_true, completion, notes = {}, {}, {}
+    for c in conditions:
+        picked = [(r, k) for r, k in zip(rows, curves) if r["condition"] == c and k is not None]
+        p_true[c] = np.array([k for _, k in picked]).reshape(-1, CURVE_POINTS)
+        completion[c] = np.array([metric_value(r, "completion_time_s") for r, _ in picked
+                                  if r["success"]])
+        notes[c] = f"{completion[c].size}/{len(picked)} succeeded"
+    p_path, c_path = out / f"p_true{suffix}.png", out / f"completion_time{suffix}.png"
+    plots.band_chart(np.linspace(0.0, 1.0, CURVE_POINTS), p_true, ylim=(0.0, 1.0),
+                     title=f"p(true goal), median and 25-75%{title}",
+                     xlabel="normalised time", ylabel="p(true goal)", path=p_path)
+    plots.strip_chart(completion, title=f"completion time{title}", ylabel="seconds",
+                      notes=notes, path=c_path)
+    return [p_path, c_path]
+
+
+def plot_sweep(out: Path, summary: dict) -> Path:
+    """The benefit of each condition over the reference against the swept parameter."""
+    study = summary["study"]
+    x = np.array(study["sweep"]["values"])
+    reference = study["reference"]
+    panels = []
+    for metric, label in (("stabilization_fraction", "earlier stabilisation (fraction)"),
+                          ("completion_time_s", "faster completion [s]")):
+        series = {}
+        for name in study["conditions"]:
+            if name == reference:
+                continue
+            cells = [g[f"paired_vs_{reference}"][name][metric] for g in summary["groups"]]
+            # Benefit = reference − condition, so up is better; the interval flips with it.
+            series[name] = tuple(np.array([-_nan(c[k]) for c in cells])
+                                 for k in ("estimate", "high", "low"))
+        panels.append(plots.errorbar_chart(
+            x, series, title=f"benefit over {reference}: {label}",
+            xlabel=study["sweep"]["field"], ylabel=label))
+    path = out / f"benefit_vs_{study['sweep']['field']}.png"
+    plots.write_png(path, np.hstack(panels))
+    return path
+
+
+def _nan(value) -> float:
+    return math.nan if value is None else float(value)

@@ -1,0 +1,302 @@
+"""Running a study: trials in a local process pool or on Ray, journaled as they finish, then reported."""
+
+from __future__ import annotations
+
+import concurrent.futures
+import dataclasses
+import datetime
+import hashlib
+import importlib.metadata
+import json
+import logging
+import multiprocessing
+import os
+import platform
+import sys
+import time
+import typing
+from pathlib import Path
+
+from drake_sa.evaluation.statistics import normalized_curve
+from drake_sa.sim.conditions import REFERENCE_CONDITION
+from drake_sa.sim.scenario import Scenario, load_scenario
+from drake_sa.study.plan import (ACCURACY_FRACTIONS, USER_PARAMETERS, StudyConfig, TrialSpec,
+                                 pair_seed, plan_trials, scene_seed, trial_scenario)
+from drake_sa.study.report import (group_indices, plot_group, plot_sweep, summarize,
+                                   summary_markdown, write_curves_csv, write_summary_json,
+                                   write_trials_csv)
+
+_log = logging.getLogger(__name__)
+
+class _WarningLog(logging.Handler):
+    """Collects the warnings a trial logs, so they land in its row instead of on the terminal."""
+
+    def __init__(self):
+        super().__init__(logging.WARNING)
+        self.messages: list[str] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        message = record.getMessage()
+        if message not in self.messages:
+            self.messages.append(message)
+
+
+_SCENARIOS: dict[Path, Scenario] = {}  # per process: each worker loads the file once
+
+
+def run_study_trial(config: StudyConfig, spec: TrialSpec) -> dict:
+    """Runs one trial; returns {"row": trials.csv row, "curve": p(true goal) on normalised time}.
+
+    A trial that raises is not lost with the study: its row carries the error instead.
+    """
+    from drake_sa.sim.trial import run_trial  # imports Drake's systems: keep it out of planning
+
+    row = {"user": spec.user, "scene": spec.scene, "condition": spec.condition,
+           "sweep_field": config.sweep.field if config.sweep is not None else "",
+           "sweep_value": spec.sweep_value,
+           "seed": pair_seed(config.seed, spec.user, spec.scene),
+           "scene_seed": scene_seed(config.seed, spec.scene)}
+    logger = logging.getLogger("drake_sa")
+    warnings, propagate = _WarningLog(), logger.propagate
+    logger.addHandler(warnings)
+    logger.propagate = False
+    try:
+        if config.scenario not in _SCENARIOS:
+            _SCENARIOS[config.scenario] = load_scenario(config.scenario)
+        scenario = trial_scenario(config, spec, _SCENARIOS[config.scenario])
+        row.update({f"user_{name}": getattr(scenario.user, name) for name in USER_PARAMETERS})
+        result = run_trial(scenario, spec.condition)
+    except Exception as e:  # noqa: BLE001 — recorded in the row, reported by the study
+        row["error"] = f"{type(e).__name__}: {e}"
+        return {"row": row, "curve": None}
+    finally:
+        logger.removeHandler(warnings)
+        logger.propagate = propagate
+    metrics = dict(result.metrics)
+    for fraction, leads in metrics.pop("accuracy_at").items():
+        metrics[f"accuracy_at_{fraction}"] = leads
+    row.update(metrics)
+    row["error"] = ""
+    row["warnings"] = " | ".join(warnings.messages)
+    header = result.trace_header
+    times = result.trace[:, header.index("t")]
+    p_true = result.trace[:, header.index(f"p_{metrics['goal']}")]
+    # p(true goal) at the fractions accuracy_at uses: 0.25, 0.5, 0.75 of a 5-point grid.
+    for fraction, value in zip(ACCURACY_FRACTIONS, normalized_curve(times, p_true, 5)[1:4]):
+        row[f"p_true_at_{fraction}"] = float(value)
+    curve = normalized_curve(times, p_true)
+    return {"row": row, "curve": [float(v) for v in curve]}
+
+
+class Progress:
+    """A one-line progress bar with the trial count and an ETA (plain lines when not a TTY)."""
+
+    def __init__(self, total: int, stream: typing.TextIO | None = None, width: int = 30):
+        self.total, self.width = total, width
+        self.stream = sys.stderr if stream is None else stream
+        self.start = time.perf_counter()
+        self.done = 0
+        self._last_decile = -1
+        self._tty = self.stream.isatty()
+
+    def advance(self) -> None:
+        self.done += 1
+        elapsed = time.perf_counter() - self.start
+        eta = elapsed / self.done * (self.total - self.done)
+        filled = round(self.width * self.done / self.total)
+        line = (f"study [{'#' * filled}{'.' * (self.width - filled)}] {self.done}/{self.total} "
+                f"trials, {_clock(elapsed)} elapsed, ETA {_clock(eta)}")
+        if self._tty:
+            end = "\n" if self.done == self.total else ""
+            print(f"\r{line}", end=end, file=self.stream, flush=True)
+        elif (decile := 10 * self.done // self.total) != self._last_decile:
+            self._last_decile = decile
+            print(line, file=self.stream, flush=True)
+
+
+def _clock(seconds: float) -> str:
+    minutes, s = divmod(int(round(seconds)), 60)
+    hours, m = divmod(minutes, 60)
+    return f"{hours}:{m:02d}:{s:02d}" if hours else f"{m:02d}:{s:02d}"
+
+
+def run_trials(config: StudyConfig, specs: list[TrialSpec], jobs: int = 1,
+               backend: str = "local", ray_address: str | None = None,
+               on_result: typing.Callable[[int, dict], None] | None = None) -> list[dict]:
+    """Runs ``specs`` and returns their results in the order of ``specs``.
+
+    ``local`` with one job runs in this process; with more, in a pool of ``jobs`` fresh
+    (spawned) processes. ``ray`` submits one task per trial to the Ray cluster at
+    ``ray_address`` (None: a local Ray runtime with ``jobs`` CPUs). ``on_result(i, result)``
+    is called in this process as each trial finishes, in the order they finish.
+    """
+    if jobs < 1:
+        raise ValueError("jobs must be at least 1")
+    if backend not in ("local", "ray"):
+        raise ValueError(f"unknown backend '{backend}' (local, ray)")
+    results: list[dict | None] = [None] * len(specs)
+
+    def finished(i: int, result: dict) -> None:
+        results[i] = result
+        if on_result is not None:
+            on_result(i, result)
+
+    if backend == "ray":
+        _run_on_ray(config, specs, jobs, ray_address, finished)
+    elif jobs == 1:
+        for i, spec in enumerate(specs):
+            finished(i, run_study_trial(config, spec))
+    else:
+        context = multiprocessing.get_context("spawn")  # Drake is not fork-safe once initialised
+        with concurrent.futures.ProcessPoolExecutor(jobs, mp_context=context) as pool:
+            futures = {pool.submit(run_study_trial, config, spec): i
+                       for i, spec in enumerate(specs)}
+            for future in concurrent.futures.as_completed(futures):
+                finished(futures[future], future.result())
+    return results
+
+
+def _run_on_ray(config: StudyConfig, specs: list[TrialSpec], jobs: int,
+                ray_address: str | None, finished: typing.Callable[[int, dict], None]) -> None:
+    try:
+        import ray
+    except ImportError:
+        raise RuntimeError("--backend ray needs Ray: pip install 'drake-sa[ray]'") from None
+    started = not ray.is_initialized()
+    if started:
+        if ray_address is None:
+            ray.init(num_cpus=jobs, include_dashboard=False, log_to_driver=False)
+        else:
+            ray.init(address=ray_address, log_to_driver=False)
+    try:
+        task = ray.remote(num_cpus=1)(run_study_trial)
+        refs = [task.remote(config, spec) for spec in specs]
+        index = {ref: i for i, ref in enumerate(refs)}
+        pending = list(refs)
+        while pending:
+            ready, pending = ray.wait(pending, num_returns=1)
+            for ref in ready:
+                finished(index[ref], ray.get(ref))
+    finally:
+        if started:
+            ray.shutdown()
+
+
+class TrialJournal:
+    """``trials.jsonl``: each finished trial as one JSON line, written as it finishes.
+
+    A study that is interrupted (a crash, a stopped job, a full disk) keeps every trial it
+    finished, and ``--resume`` runs only the rest. Each line carries the study's key (its
+    configuration and the scenario file's contents), so trials of another study are not mixed in.
+    """
+
+    def __init__(self, path: Path, config: StudyConfig):
+        self.path = path
+        text = Path(config.scenario).read_bytes() if Path(config.scenario).is_file() else b""
+        self.key = f"{config!r} {hashlib.sha256(text).hexdigest()[:16]}"
+
+    def start(self) -> None:
+        """A new journal (an old one is replaced)."""
+        self.path.write_text("")
+
+    def load(self, specs: list[TrialSpec]) -> dict[int, dict]:
+        """The results already journaled for ``specs``, by index. Trials that raised are left
+        out (to run again, e.g. after a fix); lines that are cut short or belong to another
+        study are skipped, with a warning naming the line."""
+        if not self.path.exists():
+            return {}
+        by_spec = {spec: i for i, spec in enumerate(specs)}
+        done = {}
+        for number, line in enumerate(self.path.read_text().splitlines(), start=1):
+            try:
+                entry = json.loads(line)
+                spec = TrialSpec(**entry["spec"])
+                result = entry["result"]
+            except (ValueError, KeyError, TypeError) as e:
+                _log.warning("%s:%d: skipping an unreadable line (%s)", self.path, number, e)
+                continue
+            if entry.get("study") != self.key or spec not in by_spec:
+                _log.warning("%s:%d: skipping a trial of another study", self.path, number)
+                continue
+            if not result["row"].get("error"):
+                done[by_spec[spec]] = result
+        return done
+
+    def append(self, spec: TrialSpec, result: dict) -> None:
+        line = json.dumps({"study": self.key, "spec": dataclasses.asdict(spec), "result": result})
+        with open(self.path, "a") as f:
+            f.write(line + "\n")
+
+
+def run_study(config: StudyConfig, out: Path, jobs: int = 1, backend: str = "local",
+              ray_address: str | None = None, progress: bool = True,
+              resume: bool = False) -> dict:
+    """Runs the study and writes its files into ``out``; returns the summary.
+
+    With ``resume``, the trials already in ``out/trials.jsonl`` (of this same study) are kept
+    and only the others run.
+    """
+    specs = plan_trials(config)
+    out.mkdir(parents=True, exist_ok=True)
+    journal = TrialJournal(out / "trials.jsonl", config)
+    results = journal.load(specs) if resume else {}
+    if not resume:
+        journal.start()
+    todo = [i for i in range(len(specs)) if i not in results]
+    _log.info("study: %d trials (%d users × %d scenes × %s)%s, %d job(s) on %s", len(specs),
+              config.users, config.scenes, ", ".join(config.conditions),
+              f", {len(specs) - len(todo)} already done" if resume else "", jobs, backend)
+    bar = Progress(len(todo)) if progress and todo else None
+
+    def finished(k: int, result: dict) -> None:
+        journal.append(specs[todo[k]], result)
+        results[todo[k]] = result
+        if bar is not None:
+            bar.advance()
+
+    start = time.perf_counter()
+    run_trials(config, [specs[i] for i in todo], jobs, backend, ray_address, finished)
+    wall = time.perf_counter() - start
+    results = [results[i] for i in range(len(specs))]
+    rows = [r["row"] for r in results]
+    curves = [r["curve"] for r in results]
+    write_trials_csv(out / "trials.csv", rows)
+    write_curves_csv(out / "p_true.csv", rows, curves)
+    summary = summarize(config, rows)
+    write_summary_json(out / "summary.json", summary)
+    (out / "summary.md").write_text(summary_markdown(summary))
+    for value, picked in group_indices(config, rows):
+        suffix = "" if value is None else f"-{config.sweep.field}={value:g}"
+        title = "" if value is None else f" ({config.sweep.field} = {value:g})"
+        plot_group(out, suffix, config.conditions, [rows[i] for i in picked],
+                   [curves[i] for i in picked], title)
+    if (config.sweep is not None and REFERENCE_CONDITION in config.conditions
+            and len(config.conditions) > 1):
+        plot_sweep(out, summary)
+    (out / "run.json").write_text(json.dumps(_run_record(jobs, backend, wall), indent=2) + "\n")
+    errors = [r for r in rows if r.get("error")]
+    for row in errors:
+        _log.error("trial user %s scene %s %s: %s", row["user"], row["scene"],
+                   row["condition"], row["error"])
+    warned = sum(1 for r in rows if r.get("warnings"))
+    if warned:
+        _log.info("%d of %d trials logged warnings (the warnings column of trials.csv)", warned,
+                  len(rows))
+    return summary
+
+
+def _run_record(jobs: int, backend: str, wall: float) -> dict:
+    """How and where the study ran (kept out of summary.json, which must not depend on it)."""
+    cpu = ""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"command": " ".join(sys.argv), "finished": datetime.datetime.now().isoformat(),
+            "wall_time_s": wall, "jobs": jobs, "backend": backend,
+            "machine": {"platform": platform.platform(), "cpu": cpu, "cpus": os.cpu_count(),
+                        "python": platform.python_version(),
+                        "drake": importlib.metadata.version("drake")}}

@@ -1,0 +1,343 @@
+"""A generic gaze episode: gaze and candidate objects in one 2D frame, and the goals chosen.
+
+An episode is a folder::
+
+    EPISODE/
+      gaze.csv      t, x, y[, confidence]      t in s (non-decreasing); confidence default 1;
+                                               empty x, y or confidence: no gaze (a blink)
+      objects.csv   t, object, x, y            an object's position holds until its next row;
+                                               empty x and y: unknown (e.g. out of view) from t
+      events.csv    t, object[, candidates]    the goal chosen at t (e.g. the object grasped);
+                                               candidates: ';'-joined names eligible at t, default
+                                               every object with a known position at t
+      episode.json  optional {"units": "px"|"normalized"|"m"|"cm", "sigma": number}
+
+Any source whose gaze and objects share a 2D frame fits: a world camera image (px), a tracked
+surface (normalised or scaled), a screen. A malformed file raises
+:class:`drake_sa.trackers.pupil.DataFileError` naming the file, line and column. :func:`episode_from_surface`
+and :func:`episode_from_world` convert Pupil exports to this format.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import logging
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from drake_sa.trackers.pupil import (CsvTable, DataFileError, GazePositions, MarkerDetections, SurfaceGaze,
+                            load_json, marker_tracks, read_csv_table)
+
+_log = logging.getLogger(__name__)
+
+UNITS = ("px", "normalized", "m", "cm")
+DEFAULT_UNITS = "px"
+
+
+@dataclasses.dataclass(frozen=True)
+class Episode:
+    """One episode in memory (see the module docstring for the files).
+
+    gaze_t (N,), gaze_xy (N, 2), gaze_confidence (N,); objects (G,) names; object_t (M,),
+    object_index (M,) into ``objects``, object_xy (M, 2) (NaN: unknown from then on); event_t (E,),
+    event_object (E,) index of the goal; event_candidates: per event a tuple of object indices, or
+    None for "every object with a known position at t"; units; sigma (None: the replay's default).
+    """
+
+    gaze_t: np.ndarray
+    gaze_xy: np.ndarray
+    gaze_confidence: np.ndarray
+    objects: tuple[str, ...]
+    object_t: np.ndarray
+    object_index: np.ndarray
+    object_xy: np.ndarray
+    event_t: np.ndarray
+    event_object: np.ndarray
+    event_candidates: tuple[tuple[int, ...] | None, ...]
+    units: str = DEFAULT_UNITS
+    sigma: float | None = None
+    name: str = ""
+
+    @property
+    def num_events(self) -> int:
+        """E, the number of events."""
+        return int(self.event_t.size)
+
+    def positions_at(self, t: np.ndarray) -> np.ndarray:
+        """Object positions (T, G, 2) at times t (T,): each object's last row at or before t.
+
+        NaN before an object's first row and after a row with unknown position.
+        """
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        out = np.full((t.size, len(self.objects), 2), np.nan)
+        for g in range(len(self.objects)):
+            rows = np.flatnonzero(self.object_index == g)
+            if rows.size == 0:
+                continue
+            k = np.searchsorted(self.object_t[rows], t, side="right") - 1
+            ok = k >= 0
+            out[ok, g] = self.object_xy[rows[k[ok]]]
+        return out
+
+    def candidates(self, event: int) -> np.ndarray:
+        """The candidate object indices of an event (the default: known positions at its t)."""
+        given = self.event_candidates[event]
+        if given is not None:
+            return np.asarray(given, dtype=np.int64)
+        known = np.all(np.isfinite(self.positions_at(self.event_t[event])[0]), axis=1)
+        known[self.event_object[event]] = True
+        return np.flatnonzero(known)
+
+
+# ---------------------------------------------------------------------------------------------
+# Reading
+# ---------------------------------------------------------------------------------------------
+
+def _check_sorted(table: CsvTable, t: np.ndarray) -> None:
+    bad = np.flatnonzero(np.diff(t) < 0)
+    if bad.size:
+        k = int(bad[0]) + 1
+        raise DataFileError(table.path, int(table.lines[k]), "t",
+                            f"times must not decrease ({t[k]:g} after {t[k - 1]:g})")
+
+
+def _check_finite(table: CsvTable, values: np.ndarray, column: str) -> None:
+    bad = np.flatnonzero(~np.isfinite(values))
+    if bad.size:
+        k = int(bad[0])
+        raise DataFileError(table.path, int(table.lines[k]), column,
+                            f"expected a finite number, got {values[k]}")
+
+
+def _read_gaze(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    table = read_csv_table(path)
+    t = table.floats("t")
+    _check_finite(table, t, "t")
+    _check_sorted(table, t)
+    xy = np.column_stack([table.floats("x", allow_empty=True), table.floats("y", allow_empty=True)])
+    confidence = table.floats("confidence", optional=True, allow_empty=True)
+    if confidence is None:
+        confidence = np.ones(len(table))
+    return t, xy.reshape(len(table), 2), confidence
+
+
+def _read_objects(path: Path) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, np.ndarray]:
+    table = read_csv_table(path)
+    t = table.floats("t")
+    _check_finite(table, t, "t")
+    names = table.texts("object")
+    for k, name in enumerate(names):
+        if not name:
+            raise DataFileError(path, int(table.lines[k]), "object", "empty object name")
+    xy = np.column_stack([table.floats("x", allow_empty=True),
+                          table.floats("y", allow_empty=True)]).reshape(len(table), 2)
+    half = np.isnan(xy[:, 0]) != np.isnan(xy[:, 1])
+    if np.any(half):
+        k = int(np.flatnonzero(half)[0])
+        raise DataFileError(path, int(table.lines[k]), "x" if np.isnan(xy[k, 0]) else "y",
+                            "x and y must both be given or both be empty")
+    objects = tuple(dict.fromkeys(names))
+    index = np.array([objects.index(n) for n in names], dtype=np.int64)
+    order = np.argsort(t, kind="stable")
+    return objects, t[order], index[order], xy[order]
+
+
+def _read_events(path: Path, objects: Sequence[str],
+                 ) -> tuple[np.ndarray, np.ndarray, tuple[tuple[int, ...] | None, ...]]:
+    table = read_csv_table(path)
+    t = table.floats("t")
+    _check_finite(table, t, "t")
+    lookup = {name: i for i, name in enumerate(objects)}
+
+    def index_of(name: str, k: int, column: str) -> int:
+        if name not in lookup:
+            raise DataFileError(path, int(table.lines[k]), column,
+                                f"unknown object {name!r}; objects.csv has {', '.join(objects)}")
+        return lookup[name]
+
+    goals = np.array([index_of(n, k, "object") for k, n in enumerate(table.texts("object"))],
+                     dtype=np.int64)
+    given = table.texts("candidates", optional=True)
+    candidates: list[tuple[int, ...] | None] = []
+    for k in range(len(table)):
+        text = given[k] if given is not None else ""
+        if not text:
+            candidates.append(None)
+            continue
+        chosen = tuple(index_of(n.strip(), k, "candidates") for n in text.split(";") if n.strip())
+        if goals[k] not in chosen:
+            raise DataFileError(path, int(table.lines[k]), "candidates",
+                                f"the chosen object {objects[goals[k]]!r} is not a candidate")
+        candidates.append(chosen)
+    return t, goals, tuple(candidates)
+
+
+def _read_meta(path: Path) -> tuple[str, float | None]:
+    if not path.exists():
+        return DEFAULT_UNITS, None
+    data = load_json(path)
+    unknown = sorted(set(data) - {"units", "sigma"})
+    if unknown:
+        raise DataFileError(path, None, unknown[0], "unknown key; expected 'units' and 'sigma'")
+    units = data.get("units", DEFAULT_UNITS)
+    if units not in UNITS:
+        raise DataFileError(path, None, "units", f"expected one of {', '.join(UNITS)}, got {units!r}")
+    sigma = data.get("sigma")
+    if sigma is not None and (isinstance(sigma, bool) or not isinstance(sigma, (int, float))
+                              or not np.isfinite(sigma) or sigma <= 0):
+        raise DataFileError(path, None, "sigma", f"expected a positive number, got {sigma!r}")
+    return units, None if sigma is None else float(sigma)
+
+
+def read_episode(folder: Path | str) -> Episode:
+    """Reads an episode folder; any problem is a :class:`DataFileError` naming file/line/column."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise DataFileError(folder, None, None, "not an episode folder (no such directory)")
+    gaze_t, gaze_xy, confidence = _read_gaze(folder / "gaze.csv")
+    objects, object_t, object_index, object_xy = _read_objects(folder / "objects.csv")
+    if not objects:
+        raise DataFileError(folder / "objects.csv", None, None, "no objects")
+    event_t, event_object, candidates = _read_events(folder / "events.csv", objects)
+    units, sigma = _read_meta(folder / "episode.json")
+    episode = Episode(gaze_t, gaze_xy, confidence, objects, object_t, object_index, object_xy,
+                      event_t, event_object, candidates, units, sigma, folder.name)
+    _log.debug("%s: %d gaze samples, %d objects, %d events", folder, gaze_t.size, len(objects),
+               event_t.size)
+    return episode
+
+
+# ---------------------------------------------------------------------------------------------
+# Writing
+# ---------------------------------------------------------------------------------------------
+
+def _number(value: float) -> str:
+    return "" if not np.isfinite(value) else repr(float(value))
+
+
+def write_episode(episode: Episode, folder: Path | str) -> Path:
+    """Writes the four files of an episode into ``folder`` (created); returns the folder."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    with (folder / "gaze.csv").open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["t", "x", "y", "confidence"])
+        for t, (x, y), c in zip(episode.gaze_t, episode.gaze_xy, episode.gaze_confidence):
+            w.writerow([_number(t), _number(x), _number(y), _number(c)])
+    with (folder / "objects.csv").open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["t", "object", "x", "y"])
+        for t, g, (x, y) in zip(episode.object_t, episode.object_index, episode.object_xy):
+            w.writerow([_number(t), episode.objects[g], _number(x), _number(y)])
+    with (folder / "events.csv").open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["t", "object", "candidates"])
+        for t, g, cands in zip(episode.event_t, episode.event_object, episode.event_candidates):
+            text = "" if cands is None else ";".join(episode.objects[c] for c in cands)
+            w.writerow([_number(t), episode.objects[g], text])
+    meta: dict = {"units": episode.units}
+    if episode.sigma is not None:
+        meta["sigma"] = episode.sigma
+    (folder / "episode.json").write_text(json.dumps(meta, indent=2) + "\n")
+    return folder
+
+
+def make_episode(gaze_t: np.ndarray, gaze_xy: np.ndarray, objects: Mapping[str, np.ndarray],
+                 events: Sequence[tuple[float, str]], gaze_confidence: np.ndarray | None = None,
+                 units: str = DEFAULT_UNITS, sigma: float | None = None,
+                 candidates: Sequence[Sequence[str] | None] | None = None) -> Episode:
+    """An episode from arrays; ``objects`` maps a name to a fixed position (2,) or a track.
+
+    A track is an array (M, 3) of rows (t, x, y). ``events`` are (t, object name) pairs.
+    """
+    names = tuple(objects)
+    rows = []
+    for g, name in enumerate(names):
+        value = np.asarray(objects[name], dtype=float)
+        track = value.reshape(1, 2) if value.shape == (2,) else value.reshape(-1, 3)
+        if track.shape[1] == 2:
+            track = np.column_stack([np.full(len(track), -np.inf), track])
+        rows += [(t, g, x, y) for t, x, y in track]
+    rows.sort(key=lambda r: r[0])
+    table = np.array([(r[0], r[2], r[3]) for r in rows], dtype=float).reshape(-1, 3)
+    # A fixed position holds from the start: give it the first gaze time (or 0).
+    t0 = float(np.min(gaze_t)) if len(gaze_t) else 0.0
+    table[~np.isfinite(table[:, 0]), 0] = t0
+    lookup = {n: i for i, n in enumerate(names)}
+    cands = tuple(None if c is None else tuple(lookup[n] for n in c)
+                  for c in (candidates or [None] * len(events)))
+    gaze_t = np.asarray(gaze_t, dtype=float)
+    return Episode(gaze_t=gaze_t, gaze_xy=np.asarray(gaze_xy, dtype=float).reshape(-1, 2),
+                   gaze_confidence=(np.ones(gaze_t.size) if gaze_confidence is None
+                                    else np.asarray(gaze_confidence, dtype=float)),
+                   objects=names, object_t=table[:, 0],
+                   object_index=np.array([r[1] for r in rows], dtype=np.int64),
+                   object_xy=table[:, 1:], event_t=np.array([e[0] for e in events], dtype=float),
+                   event_object=np.array([lookup[e[1]] for e in events], dtype=np.int64),
+                   event_candidates=cands, units=units, sigma=sigma)
+
+
+# ---------------------------------------------------------------------------------------------
+# Converters from Pupil exports
+# ---------------------------------------------------------------------------------------------
+
+def episode_from_surface(gaze: SurfaceGaze, objects: Mapping[str, np.ndarray],
+                         events: Sequence[tuple[float, str]], scaled: bool = False,
+                         units: str | None = None, sigma: float | None = None) -> Episode:
+    """An episode from gaze on a tracked surface and fixed object positions on that surface.
+
+    Positions are in the surface's normalised coordinates (origin bottom-left; units
+    ``normalized``), or with ``scaled`` in its scaled coordinates (x_scaled, y_scaled: the surface
+    size the user gave, e.g. cm; pass ``units``). Times are the gaze timestamps (Pupil time) and
+    ``events`` (t, object) must use the same clock. Only confident rows of ``gaze`` are used, so
+    filter when reading (:func:`drake_sa.trackers.pupil.read_surface_gaze`).
+    """
+    order = np.argsort(gaze.gaze_timestamp, kind="stable")
+    xy = (gaze.scaled if scaled else gaze.norm_pos)[order]
+    return make_episode(gaze.gaze_timestamp[order], xy, objects, events,
+                        gaze_confidence=gaze.confidence[order],
+                        units=units or ("cm" if scaled else "normalized"), sigma=sigma)
+
+
+def episode_from_world(gaze: GazePositions, detections: MarkerDetections,
+                       world_timestamps: np.ndarray, marker_objects: Mapping[int | str, str],
+                       frame_size: tuple[int, int], events: Sequence[tuple[float, str]],
+                       sigma: float | None = None) -> Episode:
+    """An episode in world-image pixels, with each object at the centre of its marker.
+
+    ``marker_objects`` maps a marker id (7) or uid (``apriltag_v3:tag36h11:7``) to an object name;
+    ``frame_size`` is the world image (W, H) for the gaze's normalised → pixel flip. An object's
+    position is its marker centre in each world frame where the marker is detected, from that
+    frame's timestamp, and unknown (an empty row) from the first frame where it is not.
+    """
+    tracks = marker_tracks(detections, marker_objects)
+    object_rows: dict[str, list[tuple[float, float, float]]] = {}
+    for name, per_frame in tracks.items():
+        rows, visible = [], False
+        for frame, t in enumerate(world_timestamps):
+            centre = per_frame.get(frame)
+            if centre is not None:
+                rows.append((float(t), float(centre[0]), float(centre[1])))
+                visible = True
+            elif visible:
+                rows.append((float(t), np.nan, np.nan))
+                visible = False
+        if not rows:
+            _log.warning("no detection of the marker of %r", name)
+        object_rows[name] = np.array(rows, dtype=float).reshape(-1, 3)
+    order = np.argsort(gaze.timestamp, kind="stable")
+    width, height = frame_size
+    return make_episode(gaze.timestamp[order], gaze.pixels(width, height)[order], object_rows,
+                        events, gaze_confidence=gaze.confidence[order], units="px", sigma=sigma)
+
+
+def read_events_csv(path: Path | str) -> list[tuple[float, str]]:
+    """(t, object) pairs from a CSV with columns t and object (or Pupil's annotations.csv:
+    timestamp and label)."""
+    table = read_csv_table(path)
+    t = table.floats(["t", "timestamp"])
+    return list(zip(t.tolist(), table.texts(["object", "label"])))

@@ -1,0 +1,376 @@
+"""Pupil Capture's network API: a gaze client, and a loopback stand-in that speaks it.
+
+The protocol (Pupil Capture's IPC backbone): a REQ socket on Capture's Pupil
+Remote port (50020) sends ``SUB_PORT`` and gets the backbone's publisher port back as a string;
+a SUB socket connects to that port and subscribes to a topic prefix (``gaze.``). Each message
+is two frames: the topic (``gaze.3d.01.``, ``gaze.3d.0.``, ...) and a msgpack dict with
+``topic``, ``norm_pos`` ([x, y], normalised, origin at the image's BOTTOM-left), ``confidence``
+([0, 1]), ``timestamp`` (s, Pupil clock), ``base_data`` (the pupil data it came from) and, for
+3d gaze, ``gaze_point_3d``.
+
+:class:`PupilGazeClient` is the receiving end: non-blocking, it never raises on bad data, and
+it reconnects by itself when the tracker goes away. The publishing end, for tests and demos
+without a tracker, is :class:`drake_sa.trackers.pupil_standin.StandInPupilCapture`. No Drake in
+here.
+"""
+
+from __future__ import annotations
+
+import csv
+import logging
+import math
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import NamedTuple
+
+import msgpack
+import zmq
+
+_log = logging.getLogger(__name__)
+
+#: Pupil Remote's default port.
+PUPIL_REMOTE_PORT = 50020
+#: The one address the stand-in ever binds.
+LOOPBACK = "127.0.0.1"
+#: The topic the loaders give samples when the file does not say (3d gaze from both eyes).
+DEFAULT_GAZE_TOPIC = "gaze.3d.01."
+
+
+class GazeSample(NamedTuple):
+    """One gaze datum: ``timestamp`` (s, Pupil clock), ``norm_x``, ``norm_y`` (normalised,
+    bottom-left origin; may lie outside [0, 1] when gaze leaves the image), ``confidence``
+    ([0, 1]) and the message's ``topic``."""
+
+    timestamp: float
+    norm_x: float
+    norm_y: float
+    confidence: float
+    topic: str = DEFAULT_GAZE_TOPIC
+
+
+class BadGazeMessage(ValueError):
+    """A message that is not a gaze datum (raised by :func:`decode_gaze`, never by the client)."""
+
+
+def encode_gaze(sample: GazeSample) -> list[bytes]:
+    """The two frames Pupil Capture publishes for ``sample``: topic, msgpack payload."""
+    payload = {
+        "topic": sample.topic,
+        "norm_pos": [float(sample.norm_x), float(sample.norm_y)],
+        "confidence": float(sample.confidence),
+        "timestamp": float(sample.timestamp),
+        "base_data": [],
+    }
+    return [sample.topic.encode("utf-8"), msgpack.packb(payload, use_bin_type=True)]
+
+
+def _finite_float(payload: dict, key: str) -> float:
+    if key not in payload:
+        raise BadGazeMessage(f"no '{key}'")
+    value = payload[key]
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise BadGazeMessage(f"'{key}' is {type(value).__name__}, not a number")
+    value = float(value)
+    if not math.isfinite(value):
+        raise BadGazeMessage(f"'{key}' is {value}")
+    return value
+
+
+def decode_gaze(frames: Sequence[bytes]) -> GazeSample:
+    """The sample in a received message, or :class:`BadGazeMessage`.
+
+    ``frames`` must be exactly [topic, msgpack dict]; the dict needs a finite ``timestamp``,
+    ``confidence`` in [0, 1] and ``norm_pos`` of two finite numbers (``base_data`` and
+    ``gaze_point_3d`` are not needed, 2d gaze has no ``gaze_point_3d``). The topic is the
+    first frame's.
+    """
+    if len(frames) != 2:
+        raise BadGazeMessage(f"{len(frames)} frames, expected 2 (topic, payload)")
+    try:
+        topic = bytes(frames[0]).decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise BadGazeMessage(f"topic is not UTF-8: {error}") from None
+    try:
+        payload = msgpack.unpackb(bytes(frames[1]), raw=False, strict_map_key=False)
+    except Exception as error:  # noqa: BLE001 - msgpack raises many types; never let one out
+        raise BadGazeMessage(f"payload is not msgpack: {type(error).__name__}: {error}") from None
+    if not isinstance(payload, dict):
+        raise BadGazeMessage(f"payload is a {type(payload).__name__}, not a map")
+    timestamp = _finite_float(payload, "timestamp")
+    confidence = _finite_float(payload, "confidence")
+    if not 0.0 <= confidence <= 1.0:
+        raise BadGazeMessage(f"confidence {confidence} is outside [0, 1]")
+    norm_pos = payload.get("norm_pos")
+    if not isinstance(norm_pos, (list, tuple)) or len(norm_pos) != 2:
+        raise BadGazeMessage(f"norm_pos is {norm_pos!r}, not [x, y]")
+    norm_x, norm_y = (_finite_float({"norm_pos": v}, "norm_pos") for v in norm_pos)
+    return GazeSample(timestamp, norm_x, norm_y, confidence, topic)
+
+
+def load_gaze_csv(path: str | Path, topic: str = DEFAULT_GAZE_TOPIC) -> list[GazeSample]:
+    """The rows of a gaze file as samples, in file order.
+
+    Reads Pupil Player's ``gaze_positions.csv`` (``gaze_timestamp``, or ``timestamp`` in older
+    exports, ``confidence``, ``norm_pos_x``, ``norm_pos_y``; other columns are ignored) or any
+    CSV with those headers. Every sample gets ``topic``.
+    """
+    with open(path, newline="") as f:
+        reader = csv.DictReader(f)
+        fields = reader.fieldnames or []
+        stamp = "gaze_timestamp" if "gaze_timestamp" in fields else "timestamp"
+        missing = {stamp, "confidence", "norm_pos_x", "norm_pos_y"} - set(fields)
+        if missing:
+            raise ValueError(f"{path}: no column(s) {sorted(missing)} in {fields}")
+        return [GazeSample(float(row[stamp]), float(row["norm_pos_x"]),
+                           float(row["norm_pos_y"]), float(row["confidence"]), topic)
+                for row in reader]
+
+
+def _close(socket: zmq.Socket | None) -> None:
+    if socket is not None:
+        socket.close(linger=0)
+
+
+class PupilGazeClient:
+    """Receives gaze from Pupil Capture; never blocks longer than asked, never raises on data.
+
+    Connecting: a REQ socket to ``tcp://host:port`` sends ``SUB_PORT``; the reply (the port as
+    a string) gives the SUB socket's address, ``tcp://host:<reply>``, and the SUB subscribes
+    to ``topic``. The handshake is asynchronous: :meth:`poll` sends the request and returns,
+    and later polls pick up the reply. A reply that has not come within ``timeout_s`` means
+    Capture is not there: the REQ socket is closed (LINGER 0) and a new one asks again (ZMQ's
+    "lazy pirate" pattern; a REQ socket cannot send twice without a reply).
+
+    Receiving: :meth:`poll` returns the valid samples waiting, oldest first. Messages that are
+    not gaze (see :func:`decode_gaze`) are dropped and counted in :attr:`dropped_count`; the
+    first one is logged as a warning, the rest only counted.
+
+    Outages: no message at all for ``stall_s`` (Capture quit, crashed, its eye processes
+    stopped, or the network went) closes the SUB socket and starts the handshake again, so a
+    restarted Capture, whose backbone may publish on another port, is found again. One warning
+    is logged when an outage begins and one info when the first valid sample after it arrives.
+    Messages in flight when the SUB socket is closed, and those published before the new one
+    has subscribed, are lost (ZMQ's PUB/SUB "slow joiner").
+
+    Time: samples carry Pupil's clock. :func:`pupil_to_sim_time` maps it to a simulation's
+    clock with an offset fixed at the first sample received (what :class:`LiveGaze
+    <drake_sa.gaze.systems.live_gaze.LiveGaze>` does).
+
+    Use :meth:`close` (or ``with``) to release the sockets.
+    """
+
+    def __init__(self, host: str = LOOPBACK, port: int = PUPIL_REMOTE_PORT,
+                 topic: str = "gaze.", timeout_s: float = 0.5, stall_s: float = 1.0,
+                 rcvhwm: int = 10000, context: zmq.Context | None = None):
+        if not timeout_s > 0 or not stall_s > 0:
+            raise ValueError(f"PupilGazeClient: timeout_s and stall_s must be positive, got "
+                             f"{timeout_s} and {stall_s}")
+        self.host, self.port, self.topic = str(host), int(port), str(topic)
+        self.timeout_s, self.stall_s, self._rcvhwm = float(timeout_s), float(stall_s), int(rcvhwm)
+        self._own_context = context is None
+        self._context = zmq.Context() if context is None else context
+        self._req: zmq.Socket | None = None
+        self._req_deadline = 0.0
+        self._sub: zmq.Socket | None = None
+        self._sub_port: int | None = None
+        self._sub_since = 0.0
+        self._last_message: float | None = None
+        self._last_sample: float | None = None
+        self._outage_since: float | None = None
+        self._warned_garbage = False
+        self._closed = False
+        #: Valid samples received, garbage messages dropped, SUB connections made (the first
+        #: one included), and handshakes that timed out.
+        self.received_count = 0
+        self.dropped_count = 0
+        self.connection_count = 0
+        self.handshake_timeouts = 0
+
+    # -- state ------------------------------------------------------------------------------
+
+    @property
+    def address(self) -> str:
+        return f"tcp://{self.host}:{self.port}"
+
+    @property
+    def connected(self) -> bool:
+        """Subscribed (the handshake succeeded and no stall has been detected since)."""
+        return self._sub is not None
+
+    @property
+    def sub_port(self) -> int | None:
+        """The publisher port Capture gave in the last handshake."""
+        return self._sub_port
+
+    @property
+    def in_outage(self) -> bool:
+        """A handshake has failed or the stream stalled, and no valid sample has come since."""
+        return self._outage_since is not None
+
+    def seconds_since_last_sample(self) -> float:
+        """Wall-clock seconds since the last valid sample arrived (inf before the first)."""
+        if self._last_sample is None:
+            return math.inf
+        return time.monotonic() - self._last_sample
+
+    # -- the state machine ------------------------------------------------------------------
+
+    def _begin_outage(self, now: float, why: str) -> None:
+        if self._outage_since is None:
+            self._outage_since = now
+            _log.warning("pupil: %s; reconnecting to %s (retrying every %.2f s, logged once "
+                         "per outage)", why, self.address, self.timeout_s)
+
+    def _start_handshake(self, now: float) -> None:
+        req = self._context.socket(zmq.REQ)
+        req.setsockopt(zmq.LINGER, 0)
+        req.setsockopt(zmq.RCVTIMEO, int(self.timeout_s * 1000))
+        req.setsockopt(zmq.SNDTIMEO, int(self.timeout_s * 1000))
+        req.connect(self.address)
+        try:
+            req.send(b"SUB_PORT", zmq.NOBLOCK)
+        except zmq.ZMQError:  # cannot queue: try again next time
+            req.close(linger=0)
+            return
+        self._req, self._req_deadline = req, now + self.timeout_s
+
+    def _finish_handshake(self, now: float) -> None:
+        """Reads the reply if there is one, or gives up on the REQ once its deadline passed."""
+        assert self._req is not None
+        reply = None
+        if self._req.poll(0, zmq.POLLIN):
+            try:
+                reply = self._req.recv(zmq.NOBLOCK)
+            except zmq.ZMQError:
+                reply = None
+        if reply is None:
+            if now >= self._req_deadline:
+                _close(self._req)
+                self._req = None
+                self.handshake_timeouts += 1
+                self._begin_outage(now, f"no reply to SUB_PORT within {self.timeout_s:.2f} s")
+            return
+        _close(self._req)
+        self._req = None
+        try:
+            sub_port = int(reply.decode("ascii").strip())
+            if not 0 < sub_port < 65536:
+                raise ValueError(sub_port)
+        except (UnicodeDecodeError, ValueError):
+            self._begin_outage(now, f"SUB_PORT reply {reply[:40]!r} is not a port")
+            return
+        sub = self._context.socket(zmq.SUB)
+        sub.setsockopt(zmq.LINGER, 0)
+        sub.setsockopt(zmq.RCVHWM, self._rcvhwm)
+        sub.connect(f"tcp://{self.host}:{sub_port}")
+        sub.setsockopt(zmq.SUBSCRIBE, self.topic.encode("utf-8"))
+        self._sub, self._sub_port, self._sub_since = sub, sub_port, now
+        self.connection_count += 1
+        _log.debug("pupil: subscribed to '%s' on tcp://%s:%d", self.topic, self.host, sub_port)
+
+    def _drop(self, frames: Sequence[bytes], error: BadGazeMessage) -> None:
+        self.dropped_count += 1
+        if not self._warned_garbage:
+            self._warned_garbage = True
+            _log.warning("pupil: dropped a message that is not gaze (%s; first frame %r). "
+                         "Further ones are only counted.", error,
+                         bytes(frames[0])[:40] if frames else b"")
+
+    def _receive(self, max_messages: int, out: list[GazeSample]) -> None:
+        assert self._sub is not None
+        got_any = False
+        for _ in range(max(0, max_messages - len(out))):
+            try:
+                frames = self._sub.recv_multipart(zmq.NOBLOCK, copy=True)
+            except zmq.Again:
+                break
+            got_any = True
+            try:
+                sample = decode_gaze(frames)
+            except BadGazeMessage as error:
+                self._drop(frames, error)
+                continue
+            out.append(sample)
+        now = time.monotonic()
+        if got_any:
+            self._last_message = now
+        last = max(self._last_message or self._sub_since, self._sub_since)
+        if not got_any and now - last > self.stall_s:
+            _close(self._sub)
+            self._sub = None
+            self._begin_outage(now, f"no gaze for {self.stall_s:.2f} s (tracker stalled or "
+                                    "disconnected)")
+
+    def _step(self, max_messages: int, out: list[GazeSample]) -> None:
+        now = time.monotonic()
+        if self._sub is None and self._req is None:
+            self._start_handshake(now)
+        if self._req is not None:
+            self._finish_handshake(now)
+        if self._sub is not None:
+            self._receive(max_messages, out)
+
+    def _wait(self, seconds: float) -> None:
+        """Waits up to ``seconds`` for something to read on the socket in use."""
+        socket = self._sub if self._sub is not None else self._req
+        ms = max(0, int(seconds * 1000))
+        if socket is None:
+            time.sleep(ms / 1000)
+        else:
+            socket.poll(ms, zmq.POLLIN)
+
+    def poll(self, max_messages: int = 1000, wait_s: float = 0.0) -> list[GazeSample]:
+        """The valid samples received since the last call, oldest first (at most
+        ``max_messages`` messages are read, valid or not; the rest wait for the next call).
+
+        Non-blocking by default; with ``wait_s`` > 0 it waits up to that long for the first
+        sample (still returning at once when there is one). Also runs the connection: starts,
+        completes or retries the handshake, and detects stalls.
+        """
+        if self._closed:
+            raise RuntimeError("PupilGazeClient: poll() after close()")
+        out: list[GazeSample] = []
+        deadline = time.monotonic() + max(0.0, float(wait_s))
+        while True:
+            self._step(int(max_messages), out)
+            remaining = deadline - time.monotonic()
+            if out or remaining <= 0:
+                break
+            # Wake up for the handshake's deadline and the stall check, not only for data.
+            self._wait(min(remaining, self.timeout_s, self.stall_s, 0.05))
+        if out:
+            now = time.monotonic()
+            gap_start = self._last_sample if self._last_sample is not None else self._outage_since
+            self._last_sample = now
+            self.received_count += len(out)
+            if self._outage_since is not None:
+                _log.info("pupil: gaze is back from %s after %.2f s without it", self.address,
+                          now - gap_start)
+                self._outage_since = None
+        return out
+
+    def close(self) -> None:
+        """Closes the sockets (and the ZMQ context, if this client made it)."""
+        if self._closed:
+            return
+        self._closed = True
+        _close(self._req)
+        _close(self._sub)
+        self._req = self._sub = None
+        if self._own_context:
+            self._context.term()
+
+    def __enter__(self) -> PupilGazeClient:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def pupil_to_sim_time(pupil_t: float, pupil_t0: float, sim_t0: float) -> float:
+    """sim_t = pupil_t − pupil_t0 + sim_t0: Pupil's clock mapped to a simulation's by the
+    offset fixed when the first sample (Pupil time ``pupil_t0``) arrived at sim time
+    ``sim_t0``. The offset stays fixed: a restarted Capture whose clock was reset shows up as
+    a jump in the mapped times."""
+    return pupil_t - pupil_t0 + sim_t0

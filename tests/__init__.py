@@ -1,0 +1,1 @@
+"""drake-sa's test suite; its folders mirror the package's."""

@@ -1,0 +1,38 @@
+"""Trial metrics of DESIGN.md §7 on hand-made traces."""
+
+import numpy as np
+import pytest
+
+from drake_sa.evaluation.metrics import (accuracy_at, active_fraction, completion_time, fixation_goal_share,
+                              input_integral, stabilization_time)
+
+
+def test_stabilization_and_accuracy_on_a_hand_made_belief():
+    times = np.arange(10) * 0.5  # 0 .. 4.5 s
+    # The true goal (1) leads from t = 1.0, loses it at t = 2.0, and leads again from 2.5 on.
+    lead = np.array([0, 0, 1, 1, 0, 1, 1, 1, 1, 1], bool)
+    beliefs = np.where(lead[:, None], [0.2, 0.7, 0.1], [0.6, 0.3, 0.1])
+    assert stabilization_time(times, beliefs, 1) == 2.5
+    assert stabilization_time(times, beliefs, 0) is None  # goal 0 does not lead at the end
+    # A tie is no prediction: the uniform start never counts as leading.
+    assert stabilization_time(times[:2], np.full((2, 3), 1 / 3), 0) is None
+    # 25% of 4.5 s = 1.125 s → the sample at 1.0 (leads); 50% = 2.25 → 2.0 (does not).
+    assert accuracy_at(times, beliefs, 1) == {"0.25": True, "0.5": False, "0.75": True}
+
+
+def test_input_metrics():
+    times = np.arange(4) * 0.025
+    twists = np.array([[0] * 6, [0, 0, 0, 0.2, 0, 0], [0, 0, 0, 0, 0, 0], [0.4, 0, 0, 0, 0, 0]])
+    assert active_fraction(twists) == 0.5
+    assert completion_time(times, twists, 1.0) == pytest.approx(1.0 - 0.025)
+    assert completion_time(times, twists, None) is None
+    deflections = np.array([[0.6, 0.8, 0, 0, 0, 0], [1, 0, 0, 0, 0, 0]])  # norms 1 and 1
+    assert input_integral(deflections, 0.025) == pytest.approx(0.05)
+
+
+def test_fixation_goal_share_counts_fixations_not_samples():
+    # Labels: 0 goal, 1 end effector, 5 saccade, 6 blink. Fixations: [1 1 1] [0 0] [1] [1] [0]
+    # (the blink splits the end-effector fixation): 2 of 5 on the goal.
+    labels = [1, 1, 1, 5, 0, 0, 5, 1, 6, 1, 5, 0]
+    assert fixation_goal_share(labels, 0, (0, 1, 2, 3, 4)) == pytest.approx(2 / 5)
+    assert fixation_goal_share([5, 5, 6], 0, (0, 1, 2, 3, 4)) is None

@@ -1,0 +1,251 @@
+"""Tests of the gaze episode format (drake_sa.trackers.episodes) and ``drake-sa replay`` (drake_sa.evaluation.replay)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drake_sa.trackers.episodes import (episode_from_surface, episode_from_world, make_episode,
+                               read_episode, read_events_csv, write_episode)
+from drake_sa.trackers.pupil import DataFileError, GazePositions, MarkerDetections, SurfaceGaze
+from drake_sa.evaluation.replay import (DEFAULT_LEADS, DEFAULT_SIGMA, make_filter,
+                             score_episode, summarize)
+from drake_sa.cli.replay import add_parser as add_replay_parser
+from drake_sa.errors import DrakeSaError
+
+OBJECTS = {"cup": np.array([100.0, 100.0]), "can": np.array([300.0, 100.0]),
+           "box": np.array([100.0, 300.0]), "jar": np.array([300.0, 300.0])}
+
+
+def synthetic_episode(sigma: float, segments: int = 40, seconds: float = 2.0, rate: float = 30.0,
+                      seed: int = 0, random_gaze: bool = False, episode_sigma: float | None = None):
+    """Segments of steady gaze on a random goal, an event at the end of each.
+
+    The gaze is drawn from p(z | goal) ∝ exp(−‖z − o_goal‖/σ) (a radius ~ Gamma(2, σ), a uniform
+    angle), whose posterior under a uniform prior is exactly the model's exp(−d/σ) likelihood; with
+    ``random_gaze`` it is uniform over the scene instead and says nothing about the goal.
+    """
+    rng = np.random.default_rng(seed)
+    names = list(OBJECTS)
+    times, gaze, events = [], [], []
+    for s in range(segments):
+        goal = names[rng.integers(len(names))]
+        t = s * seconds + np.arange(round(seconds * rate)) / rate
+        if random_gaze:
+            z = rng.uniform(0.0, 400.0, (t.size, 2))
+        else:
+            r, a = rng.gamma(2.0, sigma, t.size), rng.uniform(0.0, 2 * math.pi, t.size)
+            z = OBJECTS[goal] + np.column_stack([r * np.cos(a), r * np.sin(a)])
+        times.append(t)
+        gaze.append(z)
+        events.append((float(t[-1]) + 0.5 / rate, goal))
+    return make_episode(np.concatenate(times), np.concatenate(gaze), OBJECTS, events, units="px",
+                        sigma=episode_sigma)
+
+
+def run_cli(argv: list[str]) -> int:
+    """Parses ``argv`` as ``drake-sa replay ...`` would and runs it."""
+    parser = argparse.ArgumentParser(prog="drake-sa")
+    add_replay_parser(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(["replay"] + argv)
+    return args.run(args)
+
+
+# ---------------------------------------------------------------------------------------------
+# The episode format
+# ---------------------------------------------------------------------------------------------
+
+def test_write_read_round_trip(tmp_path):
+    episode = synthetic_episode(20.0, segments=3, episode_sigma=12.5)
+    back = read_episode(write_episode(episode, tmp_path / "ep"))
+    assert back.objects == episode.objects and back.units == "px" and back.sigma == 12.5
+    np.testing.assert_allclose(back.gaze_xy, episode.gaze_xy)
+    np.testing.assert_allclose(back.gaze_t, episode.gaze_t)
+    np.testing.assert_array_equal(back.event_object, episode.event_object)
+    np.testing.assert_allclose(back.positions_at([0.0, 5.0]), episode.positions_at([0.0, 5.0]))
+
+
+def _write(folder: Path, name: str, text: str) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / name).write_text(text)
+
+
+def _small_episode(folder: Path, events: str = "t,object\n2.0,cup\n",
+                   objects: str = "t,object,x,y\n0,cup,0,0\n0,can,10,0\n1.5,box,0,10\n") -> Path:
+    _write(folder, "gaze.csv", "t,x,y\n0.0,0.5,0.2\n1.0,0.0,0.1\n1.9,0.1,0.0\n")
+    _write(folder, "objects.csv", objects)
+    _write(folder, "events.csv", events)
+    return folder
+
+
+def test_positions_hold_and_default_candidates(tmp_path):
+    ep = read_episode(_small_episode(tmp_path / "ep", events="t,object,candidates\n"
+                                     "1.0,cup,\n2.0,cup,\n2.0,can,cup;can\n"))
+    assert ep.units == "px" and ep.sigma is None  # no episode.json
+    pos = ep.positions_at([0.5, 1.6])
+    assert np.all(np.isnan(pos[0, 2])) and pos[1, 2].tolist() == [0.0, 10.0]
+    assert ep.candidates(0).tolist() == [0, 1]  # the box appears at 1.5 s
+    assert ep.candidates(1).tolist() == [0, 1, 2]
+    assert ep.candidates(2).tolist() == [0, 1]
+
+
+@pytest.mark.parametrize("name, text, message", [
+    ("events.csv", "t,object\n2.0,cup\n3.0,mug\n",
+     r"events\.csv:3: column 'object': unknown object 'mug'"),
+    ("events.csv", "t,object,candidates\n2.0,cup,can;box\n",
+     r"events\.csv:2: column 'candidates': the chosen object 'cup' is not a candidate"),
+    ("gaze.csv", "t,x,y\n0.0,1,2\n0.5,1,\n0.4,1,2\n",
+     r"gaze\.csv:4: column 't': times must not decrease"),
+    ("gaze.csv", "t,x,y\n0.0,1,2\n0.5,one,2\n", r"gaze\.csv:3: column 'x': expected a number"),
+    ("gaze.csv", "t,x\n0.0,1\n", r"gaze\.csv:1: column 'y': missing column"),
+    ("objects.csv", "t,object,x,y\n0,cup,0\n", r"objects\.csv:2: column 'y': truncated row"),
+    ("episode.json", '{"units": "furlongs"}', r"episode\.json: column 'units': expected one of"),
+    ("episode.json", '{"units": "px", "sigma": -1}', r"column 'sigma': expected a positive"),
+    ("episode.json", '{"units": "px",\n "sigma": }', r"episode\.json:2: column 11: invalid JSON"),
+])
+def test_bad_episode_files(tmp_path, name, text, message):
+    folder = _small_episode(tmp_path / "ep")
+    _write(folder, name, text)
+    with pytest.raises(DataFileError, match=message):
+        read_episode(folder)
+    # Through the command's run function: one DrakeSaError, which the CLI prints and exits 2 on.
+    with pytest.raises(DrakeSaError, match=message):
+        run_cli([str(folder)])
+
+
+def test_missing_episode_folder(tmp_path):
+    with pytest.raises(DrakeSaError, match="not an episode folder"):
+        run_cli([str(tmp_path / "nope")])
+
+
+# ---------------------------------------------------------------------------------------------
+# Scoring with known answers
+# ---------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("kind", ["hmm", "kalman", "none"])
+def test_gaze_on_the_goal_is_accurate_at_lead_zero(kind):
+    episode = synthetic_episode(5.0, segments=12)
+    scores = score_episode(episode, 30.0, make_filter(kind), DEFAULT_LEADS)
+    report = summarize([scores], DEFAULT_LEADS)
+    assert report["events"] == 12
+    assert report["accuracy"]["0"] == 1.0
+    assert report["baselines"]["last_gaze_nearest"]["0"] == 1.0
+    assert report["chance"]["0"] == 0.25
+    assert report["mean_log_p_true"]["0"] > math.log(0.5)
+
+
+def test_random_gaze_is_at_chance():
+    n = 240
+    episode = synthetic_episode(30.0, segments=n, seconds=0.4, random_gaze=True, seed=3)
+    report = summarize([score_episode(episode, 30.0, make_filter("hmm"), [0.0, 1.0])], [0.0, 1.0])
+    tolerance = 4.0 * math.sqrt(0.25 * 0.75 / n)  # 4 binomial standard deviations
+    for lead in ("0", "1"):
+        assert report["accuracy"][lead] == pytest.approx(0.25, abs=tolerance)
+        assert report["baselines"]["last_gaze_nearest"][lead] == pytest.approx(0.25, abs=tolerance)
+
+
+def test_cli_prints_table_and_writes_json(tmp_path, capsys):
+    folder = write_episode(synthetic_episode(10.0, segments=10), tmp_path / "ep")
+    out = tmp_path / "report.json"
+    assert run_cli([str(folder), "--json", str(out), "--sigma", "30"]) == 0
+    printed = capsys.readouterr().out
+    assert "lead [s]" in printed and "accuracy" in printed and "10 events" in printed
+    report = json.loads(out.read_text())
+    assert {"events", "leads_s", "accuracy", "mean_log_p_true", "chance", "baselines"} <= set(report)
+    assert report["events"] == 10 and report["leads_s"] == list(DEFAULT_LEADS)
+    for key in ("accuracy", "mean_log_p_true", "chance"):
+        assert list(report[key]) == ["0", "0.25", "0.5", "1", "2"]
+    assert list(report["baselines"]) == ["last_gaze_nearest"]
+    assert report["accuracy"]["0"] == 1.0
+    assert report["sigma"] == {"ep": 30.0}
+
+
+def test_cli_sigma_defaults_and_degrees(tmp_path, capsys):
+    folder = write_episode(synthetic_episode(10.0, segments=2), tmp_path / "ep")
+    out = tmp_path / "r.json"
+    assert run_cli([str(folder), "--json", str(out), "--filter", "kalman", "--leads", "0,1"]) == 0
+    assert json.loads(out.read_text())["sigma"]["ep"] == pytest.approx(DEFAULT_SIGMA["px"])
+    assert run_cli([str(folder), "--json", str(out), "--sigma-deg", "2",
+                    "--intrinsics", "800", "800", "640", "360"]) == 0
+    assert json.loads(out.read_text())["sigma"]["ep"] == pytest.approx(800 * math.tan(math.radians(2)))
+    with pytest.raises(DrakeSaError, match="--sigma must be positive"):
+        run_cli([str(folder), "--sigma", "-1"])
+
+
+def test_fit_recovers_sigma(tmp_path, capsys):
+    true_sigma = 60.0
+    folder = write_episode(synthetic_episode(true_sigma, segments=300, seconds=0.1, seed=7,
+                                             episode_sigma=20.0), tmp_path / "calib")
+    out = tmp_path / "fit.json"
+    assert run_cli([str(folder), "--fit", "--filter", "none", "--leads", "0",
+                    "--json", str(out)]) == 0
+    fitted = json.loads(out.read_text())["fit"]["sigma"]
+    assert fitted == pytest.approx(true_sigma, rel=0.2)
+    assert "fitted by maximum likelihood" in capsys.readouterr().out
+
+
+def test_fit_with_a_filter_runs(tmp_path):
+    episode = synthetic_episode(20.0, segments=6, seconds=0.5)
+    folder = write_episode(episode, tmp_path / "ep")
+    out = tmp_path / "fit.json"
+    assert run_cli([str(folder), "--fit", "--filter", "hmm", "--leads", "0,0.5",
+                    "--json", str(out)]) == 0
+    report = json.loads(out.read_text())
+    assert report["fit"]["sigma"] > 0 and report["fit"]["filter"]["hazard_rate"] > 0
+
+
+# ---------------------------------------------------------------------------------------------
+# Converters from Pupil exports
+# ---------------------------------------------------------------------------------------------
+
+def test_episode_from_world_markers(tmp_path):
+    """Gaze at the marker of the goal (normalised, bottom-left) → pixels → accuracy 1."""
+    width, height = 200, 100
+    world_t = np.arange(60) / 30.0
+    centres = {7: np.array([50.0, 25.0]), 9: np.array([150.0, 75.0])}  # pixels, top-left origin
+    frames, uids, corners = [], [], []
+    for frame in range(60):
+        for tag, c in centres.items():
+            if tag == 9 and 20 <= frame < 25:
+                continue  # the can's marker is lost for five frames
+            frames.append(frame)
+            uids.append(f"apriltag_v3:tag36h11:{tag}")
+            corners.append(c + np.array([[-5, -5], [5, -5], [5, 5], [-5, 5]]))
+    detections = MarkerDetections(Path("marker_detections.csv"), np.array(frames),
+                                  np.array(uids, dtype=object), np.array(corners, dtype=float),
+                                  np.arange(len(frames)) + 2)
+    goal_px = np.where((world_t < 1.0)[:, None], centres[7], centres[9])
+    norm = np.column_stack([goal_px[:, 0] / width, 1.0 - goal_px[:, 1] / height])
+    gaze = GazePositions(Path("gaze_positions.csv"), world_t + 0.001, np.arange(60),
+                         np.full(60, 0.95), norm, np.full((60, 3), np.nan), np.arange(60) + 2)
+    episode = episode_from_world(gaze, detections, world_t, {7: "cup", "apriltag_v3:tag36h11:9": "can"},
+                                 (width, height), [(0.99, "cup"), (1.99, "can")])
+    np.testing.assert_allclose(episode.gaze_xy[0], centres[7])
+    assert np.all(np.isnan(episode.positions_at([22 / 30.0 + 0.01])[0, 1]))
+    back = read_episode(write_episode(episode, tmp_path / "world"))
+    report = summarize([score_episode(back, 10.0, make_filter("hmm"), [0.0])], [0.0])
+    assert report["accuracy"]["0"] == 1.0
+
+
+def test_episode_from_surface_and_events_csv(tmp_path):
+    n = 30
+    t = np.arange(n) / 30.0
+    norm = np.tile([0.2, 0.8], (n, 1))
+    gaze = SurfaceGaze(Path("s.csv"), "table", t, np.arange(n), t, norm, norm * 50.0,
+                       np.ones(n, dtype=bool), np.ones(n), np.arange(n) + 2)
+    (tmp_path / "annotations.csv").write_text("index,timestamp,label,duration\n29,0.99,left,0\n")
+    events = read_events_csv(tmp_path / "annotations.csv")
+    assert events == [(0.99, "left")]
+    objects = {"left": np.array([0.2, 0.8]), "right": np.array([0.8, 0.8])}
+    episode = episode_from_surface(gaze, objects, events)
+    assert episode.units == "normalized"
+    report = summarize([score_episode(episode, 0.05, make_filter("kalman"), [0.0])], [0.0])
+    assert report["accuracy"]["0"] == 1.0
+    scaled = episode_from_surface(gaze, {k: v * 50 for k, v in objects.items()}, events,
+                                  scaled=True, units="cm")
+    assert scaled.units == "cm" and scaled.gaze_xy[0].tolist() == [10.0, 40.0]

@@ -1,0 +1,480 @@
+"""Statistics of the simulated eyes and head, measured from the model's own output.
+
+A trial is 10 s at 30 Hz (the reference trial of ``share_reference_trial_s``): three objects on
+the table, the user's first joystick input at a seed-dependent time in [0.6, 1.5] s, and the hand
+moving at constant speed from then on so that it reaches the goal at exactly T = 10 s, when the
+trial ends. The fixation statistics come from 400 such trials of the fixation process alone
+(``fixation_run``); the tracker statistics from 60 trials with a gaze sample every frame
+(``sample_run``). Every tolerance below is 3.5 standard errors of the statistic, computed as
+stated, plus any stated model approximation.
+"""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from drake_sa.humans.eye_params import DEFAULT_PARAMS, Forced, GazeLabel, GazeUserParams, fixation_probabilities, free_goal_probability
+from drake_sa.humans.eye_state import GazeContext, GazeState, STATE_SIZE
+from drake_sa.humans.eyes import initial_gaze_state, step_gaze
+from drake_sa.humans.tracker_noise import GazeTargets, apply_tracker_offset, fixation_point_W, gaze_sample, sample_stream, true_gaze_direction_H
+from drake_sa.humans.head_motion import base_head_pose, head_motion, head_pose, look_at
+
+P = DEFAULT_PARAMS
+DT = 1.0 / 30.0
+T_ARRIVE = 10.0
+NUM_TRIALS = 400
+NUM_SAMPLE_TRIALS = 60
+NUM_DRAWS = 4000  # trial-level draws only (initial states)
+OBJECTS_W = np.array([[0.50, -0.20, 0.05], [0.55, 0.00, 0.05], [0.50, 0.20, 0.05]])
+EE_START_W = np.array([0.30, 0.00, 0.40])
+ROBOT_W = np.array([[0.00, 0.00, 0.30], [0.10, 0.05, 0.55], [0.25, 0.05, 0.45]])
+
+
+def targets_at(ee_W: np.ndarray) -> GazeTargets:
+    return GazeTargets(objects_W=OBJECTS_W, end_effector_W=ee_W, robot_W=ROBOT_W,
+                       table_center_W=np.array([0.55, 0.0, 0.0]),
+                       table_half_extents=np.array([0.25, 0.35]))
+
+
+def run_trial(seed: int, params: GazeUserParams = P, dt: float = DT, duration: float = T_ARRIVE,
+              samples: bool = True, first_input=None, hand: bool = True):
+    """One trial; returns per-step records and the fixations seen (by index)."""
+    goal = seed % len(OBJECTS_W)
+    t_in = (0.6 + 0.9 * ((seed * 0.6180339887) % 1.0)) if first_input is None else first_input
+    goal_W = OBJECTS_W[goal] + np.array([0.0, 0.0, 0.05])
+    state = initial_gaze_state(seed, params, len(OBJECTS_W), goal)
+    steps = int(round(duration / dt))
+    rec = dict(t=[], kind=[], label=[], conf=[], err=[], noise_err=[], forced=[], index=[])
+    fixations = {}
+    for k in range(steps):
+        t = k * dt
+        if hand and t >= t_in:
+            frac = (t - t_in) / (duration - t_in)
+            ee = EE_START_W + frac * (goal_W - EE_START_W)
+            tta = duration - t
+        else:
+            ee, tta = EE_START_W, math.inf
+        fixations[state.fixation_index] = (state.kind, state.index, state.forced,
+                                           state.saccade_start, state.saccade_end,
+                                           state.fixation_end)
+        rec["t"].append(t)
+        rec["kind"].append(state.kind)
+        rec["forced"].append(state.forced)
+        rec["index"].append(state.fixation_index)
+        rec["label"].append(int(state.label()))
+        if samples:
+            X_WH = head_pose(t, params, seed=seed)
+            tg = targets_at(ee)
+            d, conf, label = gaze_sample(state, tg, X_WH, sample_stream(seed, k), params)
+            assert label == state.label()
+            d_true = true_gaze_direction_H(state, tg, X_WH, params)
+            d_biased = apply_tracker_offset(state, d_true)
+            rec["conf"].append(conf)
+            rec["err"].append(math.degrees(math.acos(min(1.0, float(d @ d_true)))))
+            rec["noise_err"].append(math.degrees(math.acos(min(1.0, float(d @ d_biased)))))
+        info = GazeContext(goal, first_input_time=t_in, time_to_arrival=tta)
+        state = step_gaze(state, seed, params, t, dt, info)
+    rec = {key: np.array(value) for key, value in rec.items()}
+    rec["t_in"] = t_in
+    return rec, fixations, state
+
+
+@pytest.fixture(scope="module")
+def fixation_run():
+    return [run_trial(seed, samples=False) for seed in range(NUM_TRIALS)]
+
+
+@pytest.fixture(scope="module")
+def initial_states():
+    return [initial_gaze_state(seed, P, 3, 0) for seed in range(NUM_DRAWS)]
+
+
+@pytest.fixture(scope="module")
+def sample_run():
+    return [run_trial(seed) for seed in range(NUM_SAMPLE_TRIALS)]
+
+
+# --------------------------------------------------------------------------------------------
+# Parameters and frames
+# --------------------------------------------------------------------------------------------
+
+def test_default_shares_and_free_probabilities():
+    assert P.shares().sum() == pytest.approx(1.0)
+    assert (P.goal_fixation_share, P.no_goal_fixation_trial_rate, P.grasp_lead_s) == (
+        0.16, 0.10, 0.6)
+    probs = fixation_probabilities(P, 3, no_goal_trial=False)
+    assert probs.sum() == pytest.approx(1.0)
+    assert probs[GazeLabel.GOAL] == pytest.approx(free_goal_probability(P))
+    # The forced glance and lead make up part of the 16%: free fixations pick the goal less.
+    assert 0.05 < probs[GazeLabel.GOAL] < 0.16
+    no_goal = fixation_probabilities(P, 3, no_goal_trial=True)
+    assert no_goal[GazeLabel.GOAL] == 0.0
+    # The goal share is redistributed in proportion to the others.
+    np.testing.assert_allclose(no_goal[1:], P.shares()[1:] / P.shares()[1:].sum())
+    one_object = fixation_probabilities(P, 1, no_goal_trial=False)
+    assert one_object[GazeLabel.OTHER_OBJECT] == 0.0 and one_object.sum() == pytest.approx(1.0)
+
+
+def test_invalid_params_are_rejected():
+    with pytest.raises(ValueError, match="sum to 1"):
+        GazeUserParams(goal_fixation_share=0.5)
+    with pytest.raises(ValueError, match="overlap"):
+        GazeUserParams(blink_rate_per_min=400.0)
+
+
+def test_look_at_uses_the_camera_convention():
+    X = look_at([0.0, 0.0, 0.0], [1.0, 0.0, 0.0])
+    R = X[:3, :3]
+    np.testing.assert_allclose(R[:, 2], [1, 0, 0], atol=1e-12)   # +z forward
+    np.testing.assert_allclose(R[:, 0], [0, -1, 0], atol=1e-12)  # +x right (looking along +x)
+    np.testing.assert_allclose(R[:, 1], [0, 0, -1], atol=1e-12)  # +y down
+    assert np.linalg.det(R) == pytest.approx(1.0)
+    X = base_head_pose()
+    np.testing.assert_allclose(X[:3, 3], [-0.15, 0.30, 0.50])
+    forward = np.array([0.55, 0.0, 0.0]) - X[:3, 3]
+    np.testing.assert_allclose(X[:3, 2], forward / np.linalg.norm(forward), atol=1e-12)
+    assert X[2, 1] < 0  # image down is world down-ish
+    with pytest.raises(ValueError):
+        look_at([0, 0, 0], [0, 0, 1])
+
+
+def test_state_vector_round_trip():
+    state = initial_gaze_state(3, P, 3, 1)
+    for k in range(40):
+        state = step_gaze(state, 3, P, k * DT, DT, GazeContext(1, 0.8))
+    vector = state.to_vector()
+    assert vector.shape == (STATE_SIZE,)
+    assert GazeState.from_vector(vector) == state
+
+
+def test_single_object_scene_has_no_other_object_fixations():
+    kinds = set()
+    for seed in range(5):
+        state = initial_gaze_state(seed, P, 1, 0)
+        for k in range(300):
+            state = step_gaze(state, seed, P, k * DT, DT, GazeContext(0, 1.0))
+            kinds.add(state.kind)
+    assert GazeLabel.OTHER_OBJECT not in kinds and GazeLabel.GOAL in kinds
+
+
+def test_context_from_distance():
+    info = GazeContext.from_distance(0, distance=0.12, closing_speed=0.2)
+    assert info.time_to_arrival == pytest.approx(0.6) and not info.arrived
+    assert GazeContext.from_distance(0, 0.12, 0.0).time_to_arrival == math.inf
+    assert GazeContext.from_distance(0, 0.005, 0.1, arrival_distance=0.01).arrived
+
+
+# --------------------------------------------------------------------------------------------
+# Fixations
+# --------------------------------------------------------------------------------------------
+
+def test_share_of_fixations_on_each_target(fixation_run):
+    """Counted over fixations (HARMONIC's 16% counts detected fixations), pooled over trials.
+
+    The standard error is that of a ratio of per-trial sums (delta method, trials independent),
+    which includes the clustering from no-goal trials; the binomial SE of n ≈ 11,400 independent
+    fixations would be ≈ 0.0034 for the goal, the clustered one is ≈ 0.004. The extra 0.005
+    allows for the approximations of :func:`free_goal_probability` (renewal count, redirected
+    saccades): 1,340 normal trials of a longer run gave 0.1764 ± 0.0016 against its 0.1778.
+    """
+    counts = np.zeros((NUM_TRIALS, 5))
+    for i, (_, fixations, _) in enumerate(fixation_run):
+        for kind, *_ in fixations.values():
+            counts[i, kind] += 1
+    totals = counts.sum(axis=1)
+    shares = counts.sum(axis=0) / totals.sum()
+    for kind, expected in zip(GazeLabel.__members__.values(), P.shares()):
+        residual = counts[:, kind] - shares[kind] * totals
+        se = math.sqrt(np.sum(residual ** 2)) / totals.sum()
+        print(f"{kind.name}: {shares[kind]:.4f} (param {expected}, SE {se:.4f})")
+        assert abs(shares[kind] - expected) < 3.5 * se + 0.005, kind.name
+    # Every fixation index in a trial was seen (none shorter than a step went unrecorded).
+    assert all(len(f) == max(f) + 1 for _, f, _ in fixation_run)
+
+
+def test_trials_without_a_goal_fixation(fixation_run, initial_states):
+    """A normal trial always glances at the goal, so the chance of a normal trial with no goal
+    fixation is 0 and the expected share of such trials is exactly the no-goal rate."""
+    no_goal = np.array([not any(kind == GazeLabel.GOAL for kind, *_ in f.values())
+                        for _, f, _ in fixation_run])
+    flags = np.array([s.no_goal_trial for _, _, s in fixation_run])
+    np.testing.assert_array_equal(no_goal, flags)
+    se = math.sqrt(P.no_goal_fixation_trial_rate * (1 - P.no_goal_fixation_trial_rate)
+                   / NUM_TRIALS)
+    print(f"no-goal trials: {no_goal.mean():.3f} (param 0.10, SE {se:.3f})")
+    assert abs(no_goal.mean() - P.no_goal_fixation_trial_rate) < 3.5 * se
+    # The flag alone over many more trials (it is one draw of the trial stream).
+    many = np.mean([s.no_goal_trial for s in initial_states])
+    assert abs(many - 0.10) < 3.5 * math.sqrt(0.09 / NUM_DRAWS)
+
+
+def test_fixation_duration_distribution():
+    """Free fixations not cut short by a trigger (glance and lead off), 20 trials of 60 s."""
+    params = dataclasses.replace(P, initial_glance_s=0.0, grasp_lead_s=0.0)
+    durations, saccades = [], []
+    for seed in range(20):
+        _, fixations, _ = run_trial(seed, params, duration=60.0, samples=False, hand=False)
+        for k in sorted(fixations)[1:-1]:  # the first has no saccade, the last may run on
+            _, _, forced, s0, s1, end = fixations[k]
+            assert forced == Forced.FREE
+            assert fixations[k + 1][3] == end  # the next saccade starts when this fixation ends
+            durations.append(end - s1)
+            saccades.append(s1 - s0)
+    durations = np.array(durations)
+    sd_expected = P.fixation_mean_s / math.sqrt(P.fixation_shape)
+    se = sd_expected / math.sqrt(len(durations))
+    print(f"fixations: n {len(durations)}, mean {durations.mean():.4f} s (param 0.30, SE "
+          f"{se:.4f}), sd {durations.std():.4f} (expected {sd_expected:.3f})")
+    assert abs(durations.mean() - P.fixation_mean_s) < 3.5 * se
+    # SE of a standard deviation: sd·√((kurtosis − 1)/(4n)), kurtosis 3 + 6/shape for a gamma.
+    rel_se = math.sqrt((2.0 + 6.0 / P.fixation_shape) / (4 * len(durations)))
+    assert durations.std() == pytest.approx(sd_expected, rel=3.5 * rel_se)
+    assert 0.2 < np.median(durations) < 0.4
+    assert min(saccades) >= P.saccade_min_s - 1e-12
+    assert max(saccades) <= P.saccade_max_s + 1e-12
+
+
+# --------------------------------------------------------------------------------------------
+# Eye-hand coordination
+# --------------------------------------------------------------------------------------------
+
+def test_eyes_lead_the_hand_to_the_goal(fixation_run):
+    """Over [T − 0.6 s, T) the eyes are on the goal (landed, not in a saccade) in normal trials."""
+    on_goal, no_goal_trials = [], []
+    for rec, _, state in fixation_run:
+        window = rec["t"] >= T_ARRIVE - P.grasp_lead_s - 1e-9
+        fixated = (rec["kind"][window] == GazeLabel.GOAL) & (
+            rec["label"][window] != GazeLabel.SACCADE)
+        (no_goal_trials if state.no_goal_trial else on_goal).append(fixated.mean())
+        if not state.no_goal_trial:
+            assert np.all(rec["forced"][window] == Forced.LEAD)
+    print(f"lead: on goal {np.mean(on_goal):.4f} of the last 0.6 s samples; no-goal trials "
+          f"{np.mean(no_goal_trials):.4f}")
+    assert np.mean(on_goal) == 1.0
+    assert np.mean(no_goal_trials) == 0.0
+
+
+def test_initial_glance_precedes_the_first_input(fixation_run):
+    for rec, fixations, state in fixation_run:
+        glances = [f for f in fixations.values() if f[2] == Forced.GLANCE]
+        if state.no_goal_trial:
+            assert not glances
+            continue
+        assert len(glances) == 1
+        kind, _, _, _, landed, left = glances[0]
+        t_in = rec["t_in"]
+        assert kind == GazeLabel.GOAL
+        assert landed <= t_in - P.initial_glance_s + 1e-9
+        # It ends within two steps and 20 ms before the input (later only if it extended a
+        # fixation already on the goal).
+        assert left >= t_in - 2 * DT - (P.saccade_max_s - P.saccade_min_s) - 1e-9
+        assert left - landed >= P.initial_glance_s - 1e-9
+        # The last frame before the input sees the eyes on the goal.
+        last = np.flatnonzero(rec["t"] < t_in - DT - P.saccade_max_s)[-1]
+        assert rec["kind"][last] == GazeLabel.GOAL
+
+
+def test_glance_at_once_when_the_input_time_is_unknown():
+    state = initial_gaze_state(5, P, 3, 2)
+    state = step_gaze(state, 5, P, 0.0, DT, GazeContext(2, first_input_time=None))
+    assert state.no_goal_trial or (state.kind == GazeLabel.GOAL and state.forced == Forced.GLANCE
+                                   and state.fixation_end >= DT + P.initial_glance_s)
+
+
+def test_change_of_goal_ends_the_forced_fixation_and_glances_at_the_new_goal():
+    seed = next(s for s in range(50) if not initial_gaze_state(s, P, 3, 0).no_goal_trial)
+    state = initial_gaze_state(seed, P, 3, 0)
+    for k in range(60):  # the lead holds goal 0
+        state = step_gaze(state, seed, P, k * DT, DT, GazeContext(0, 0.0, time_to_arrival=0.5))
+    assert state.forced == Forced.LEAD and state.index == 0
+    state = step_gaze(state, seed, P, 60 * DT, DT, GazeContext(1, 0.0))
+    assert state.goal == 1 and state.kind == GazeLabel.GOAL and state.index == 1
+    assert state.forced == Forced.GLANCE and state.prev_kind == GazeLabel.OTHER_OBJECT
+
+
+def test_lead_is_released_on_arrival():
+    seed = next(s for s in range(50) if not initial_gaze_state(s, P, 3, 0).no_goal_trial)
+    state = initial_gaze_state(seed, P, 3, 0)
+    for k in range(30):
+        state = step_gaze(state, seed, P, k * DT, DT, GazeContext(0, 0.0, time_to_arrival=0.4))
+    assert state.forced == Forced.LEAD
+    state = step_gaze(state, seed, P, 30 * DT, DT, GazeContext(0, 0.0, 0.0, arrived=True))
+    assert state.forced == Forced.FREE and state.saccade_start == pytest.approx(31 * DT)
+
+
+# --------------------------------------------------------------------------------------------
+# Tracker
+# --------------------------------------------------------------------------------------------
+
+def test_blink_rate_and_duty(fixation_run):
+    """Fraction of frames in a blink ≈ rate · mean duration (the gaps are built so that blinks
+    start at exactly the rate). ~670 blinks: the count's Poisson SE is 3.9%; the duration's CV
+    (0.29) adds 1.1%, so the SE of the fraction is ≈ 4.0%."""
+    label = np.concatenate([rec["label"] for rec, _, _ in fixation_run])
+    blink = label == GazeLabel.BLINK
+    expected = P.blink_rate_per_min / 60.0 * P.blink_mean_s()
+    starts = sum(int(np.sum(np.diff((r["label"] == GazeLabel.BLINK).astype(int)) == 1))
+                 for r, _, _ in fixation_run)
+    per_min = starts / (NUM_TRIALS * T_ARRIVE) * 60.0
+    print(f"blinking frames: {blink.mean():.4f} (rate·duration {expected:.4f}); {starts} blinks "
+          f"= {per_min:.2f}/min (param {P.blink_rate_per_min})")
+    assert blink.mean() == pytest.approx(expected, rel=3.5 * 0.040)
+    n_expected = P.blink_rate_per_min / 60.0 * NUM_TRIALS * T_ARRIVE
+    assert abs(starts - n_expected) < 3.5 * math.sqrt(n_expected)
+
+
+def test_confidence(sample_run):
+    conf = np.concatenate([rec["conf"] for rec, _, _ in sample_run])
+    label = np.concatenate([rec["label"] for rec, _, _ in sample_run])
+    blink = conf == 0.0
+    np.testing.assert_array_equal(blink, label == GazeLabel.BLINK)  # zero exactly in blinks
+    low = conf[~blink] < P.low_confidence_threshold
+    se = math.sqrt(P.low_confidence_share * (1 - P.low_confidence_share) / low.size)
+    print(f"low-confidence non-blink samples: {low.mean():.4f} (param "
+          f"{P.low_confidence_share}, SE {se:.4f}); all samples below 0.6: "
+          f"{np.mean(conf < 0.6):.4f}")
+    assert abs(low.mean() - P.low_confidence_share) < 3.5 * se
+    assert conf[~blink][~low].min() >= P.good_confidence_min
+
+
+def test_tracker_noise_and_offset(sample_run, initial_states):
+    """The white error is measured against the true direction turned by the trial's offset."""
+    good = np.radians(np.concatenate([rec["noise_err"][rec["conf"] >= P.low_confidence_threshold]
+                                      for rec, _, _ in sample_run]))
+    rms = math.degrees(math.sqrt(np.mean(good ** 2)))
+    # n ≈ 16,000: the squared angle is exponential (2 axes), relative SE of the RMS 1/(2√n).
+    se = 1.0 / (2.0 * math.sqrt(good.size))
+    print(f"white tracker error: RMS {rms:.4f}° (param {P.tracker_noise_deg}), mean "
+          f"{math.degrees(good.mean()):.4f}° (Rayleigh: "
+          f"{P.tracker_noise_deg * math.sqrt(math.pi) / 2:.4f}°)")
+    assert rms == pytest.approx(P.tracker_noise_deg, rel=3.5 * se)
+    # The per-trial offset, over 4,000 trials' draws: relative SE of the RMS 1/(2√4000).
+    bias = [math.hypot(s.bias_x, s.bias_y) for s in initial_states]
+    bias_rms = math.degrees(math.sqrt(np.mean(np.square(bias))))
+    print(f"per-trial offset: RMS {bias_rms:.4f}° (param {P.tracker_bias_deg})")
+    assert bias_rms == pytest.approx(P.tracker_bias_deg, rel=3.5 / (2 * math.sqrt(NUM_DRAWS)))
+    total = np.radians(np.concatenate([rec["err"][rec["conf"] >= P.low_confidence_threshold]
+                                       for rec, _, _ in sample_run]))
+    total_rms = math.degrees(math.sqrt(np.mean(total ** 2)))
+    print(f"total error of good samples (offset + white): RMS {total_rms:.3f}°")
+    # √(noise² + offset²) = 1.17° for the defaults, up to the sampling of 60 trials' offsets.
+    assert total_rms == pytest.approx(math.hypot(P.tracker_noise_deg, P.tracker_bias_deg),
+                                      rel=0.15)
+    bad = np.radians(np.concatenate([rec["noise_err"][rec["conf"] < P.low_confidence_threshold]
+                                     for rec, _, _ in sample_run]))
+    expected_bad = math.hypot(P.tracker_noise_deg, P.low_confidence_noise_deg)
+    assert math.degrees(math.sqrt(np.mean(bad ** 2))) == pytest.approx(expected_bad, rel=0.1)
+
+
+def test_saccades_move_the_gaze_between_the_fixation_points():
+    """Mid-saccade the true direction is on the arc from the previous fixation point to the next,
+    at the minimum-jerk fraction of the way."""
+    seed = 11
+    state = initial_gaze_state(seed, P, 3, 0)
+    X_WH = base_head_pose()
+    tg = targets_at(EE_START_W)
+    for k in range(3000):
+        state = step_gaze(state, seed, P, k * 0.005, 0.005, GazeContext(0, 0.5))
+        if (state.in_saccade and state.fixation_index > 2
+                and np.linalg.norm(fixation_point_W(state, tg)
+                                   - fixation_point_W(state, tg, previous=True)) > 0.1):
+            break
+    assert state.in_saccade
+
+    def direction(p_W):
+        v = X_WH[:3, :3].T @ (p_W - X_WH[:3, 3])
+        return v / np.linalg.norm(v)
+
+    def angle(x, y):
+        return math.acos(min(1.0, float(x @ y)))
+
+    a = direction(fixation_point_W(state, tg, previous=True))
+    b = direction(fixation_point_W(state, tg))
+    d = true_gaze_direction_H(state, tg, X_WH)
+    assert angle(a, d) + angle(d, b) == pytest.approx(angle(a, b), abs=1e-9)  # on the arc
+    tau = (state.t - state.saccade_start) / (state.saccade_end - state.saccade_start)
+    assert angle(a, d) / angle(a, b) == pytest.approx(tau ** 3 * (10 - 15 * tau + 6 * tau ** 2))
+    np.testing.assert_allclose(true_gaze_direction_H(state._replace(in_saccade=False), tg, X_WH),
+                               b, atol=1e-12)
+
+
+# --------------------------------------------------------------------------------------------
+# Determinism
+# --------------------------------------------------------------------------------------------
+
+def test_same_seed_same_output_and_different_seed_different():
+    a, _, _ = run_trial(7, duration=3.0)
+    b, _, _ = run_trial(7, duration=3.0)
+    c, _, _ = run_trial(8, duration=3.0)
+    for key in ("kind", "label", "conf", "err"):
+        np.testing.assert_array_equal(a[key], b[key])
+    assert not np.array_equal(a["conf"], c["conf"])
+    # A step and a sample are pure: evaluating again gives the same result.
+    state = initial_gaze_state(4, P, 3, 0)
+    info = GazeContext(0, 1.0)
+    assert step_gaze(state, 4, P, 0.0, DT, info) == step_gaze(state, 4, P, 0.0, DT, info)
+    tg = targets_at(EE_START_W)
+    s1 = gaze_sample(state, tg, base_head_pose(), sample_stream(4, 17))
+    s2 = gaze_sample(state, tg, base_head_pose(), sample_stream(4, 17))
+    np.testing.assert_array_equal(s1[0], s2[0])
+    assert s1[1:] == s2[1:]
+
+
+def test_fixation_timeline_does_not_depend_on_the_step_rate():
+    params = dataclasses.replace(P, initial_glance_s=0.0, grasp_lead_s=0.0)
+    _, slow, _ = run_trial(21, params, dt=1 / 30, duration=20.0, samples=False, hand=False)
+    _, fast, _ = run_trial(21, params, dt=1 / 240, duration=20.0, samples=False, hand=False)
+    common = sorted(set(slow) & set(fast))[:-1]
+    assert len(common) > 50
+    for k in common:
+        assert slow[k] == fast[k]
+    # With the triggers on, the fixations before the first trigger agree too.
+    _, slow, _ = run_trial(22, dt=1 / 30, duration=6.0, samples=False, first_input=3.0)
+    _, fast, _ = run_trial(22, dt=1 / 240, duration=6.0, samples=False, first_input=3.0)
+    first_forced = min(k for k, f in fast.items() if f[2] != Forced.FREE)
+    assert first_forced > 3
+    for k in range(first_forced - 1):
+        assert slow[k] == fast[k]
+
+
+# --------------------------------------------------------------------------------------------
+# Head
+# --------------------------------------------------------------------------------------------
+
+def test_head_motion_is_small_and_bounded():
+    times = np.arange(0.0, 120.0, 0.1)
+    motion = np.array([np.concatenate(head_motion(t, P, seed=3)) for t in times])
+    rot_deg = np.degrees(np.abs(motion[:, :3]))
+    trans = np.abs(motion[:, 3:])
+    print(f"head: max |rotation component| {rot_deg.max():.3f}° (bound "
+          f"{P.head_rotation_amplitude_deg}), max |translation component| {trans.max():.4f} m "
+          f"(bound {P.head_translation_amplitude_m})")
+    assert rot_deg.max() <= P.head_rotation_amplitude_deg + 1e-12
+    assert trans.max() <= P.head_translation_amplitude_m + 1e-12
+    assert rot_deg.max() > 0.3 * P.head_rotation_amplitude_deg
+    assert trans.max() > 0.3 * P.head_translation_amplitude_m
+    # Slow: the head turns by well under its amplitude in one 30 Hz frame.
+    step = np.degrees(np.abs(np.diff(motion[:, :3], axis=0))).max() / 3.0
+    assert step < 0.05
+    X0, X1 = head_pose(5.0, P, seed=3), head_pose(5.0, P, seed=3)
+    np.testing.assert_array_equal(X0, X1)
+    assert not np.allclose(head_pose(5.0, P, seed=4), X0)
+    np.testing.assert_allclose(X0[:3, :3].T @ X0[:3, :3], np.eye(3), atol=1e-12)
+    assert np.linalg.norm(X0[:3, 3] - base_head_pose()[:3, 3]) <= math.sqrt(3) * 0.01 + 1e-12
+    base = look_at([0.0, 0.5, 0.6], [0.5, 0.0, 0.0])
+    np.testing.assert_allclose(head_pose(5.0, P, base, seed=3),
+                               base @ np.linalg.inv(base_head_pose()) @ X0, atol=1e-12)
+
+
+def test_params_with_rescales_the_shares_that_are_not_set():
+    from drake_sa.humans.eye_params import SHARE_FIELDS, params_with
+
+    p = params_with({"goal_fixation_share": 0.5})
+    assert p.goal_fixation_share == 0.5
+    assert sum(getattr(p, f) for f in SHARE_FIELDS) == pytest.approx(1.0)
+    # The others keep their proportions: 0.55 : 0.12 of the default, scaled by 0.5 / 0.84.
+    assert p.end_effector_share == pytest.approx(0.55 * 0.5 / 0.84)
+    assert p.other_objects_share / p.end_effector_share == pytest.approx(0.12 / 0.55)
+    assert params_with({"tracker_noise_deg": 2.0}).goal_fixation_share == 0.16

@@ -1,0 +1,48 @@
+"""Closed loop with gaze: the paper's system (joystick + gaze) on the default scenario."""
+
+import logging
+
+import cv2
+import numpy as np
+import pytest
+
+from drake_sa.sim.scenario import load_scenario
+from drake_sa.sim.trial import run_trial
+
+
+@pytest.fixture(autouse=True)
+def quiet():
+    logging.disable(logging.WARNING)
+    yield
+    logging.disable(logging.NOTSET)
+
+
+def test_shared_gaze_with_projected_fiducials_reaches_the_goal():
+    scenario = load_scenario()
+    scenario.user.goal = "jar"
+    scenario.gaze.localization = "projected"
+    result = run_trial(scenario, "shared_gaze")
+    m = result.metrics
+    assert m["success"] and m["p_true_final"] > 0.9
+    assert 0.0 <= m["goal_fixation_share"] <= 1.0
+    # 30 Hz frames over the trial; blinks and low-confidence samples are rejected, not used.
+    assert m["gaze_frames"] == pytest.approx(30 * m["sim_time_s"], abs=2)
+    assert 0 < m["gaze_rejected_frames"] < 0.5 * m["gaze_frames"]
+    header = result.trace_header
+    gaze = result.trace[:, [i for i, h in enumerate(header) if h.startswith("gaze_p_")]]
+    assert gaze.shape[1] == 4 and np.all(np.isfinite(gaze))
+    np.testing.assert_allclose(gaze.sum(axis=1), 1.0, atol=1e-9)
+
+
+def test_detected_fiducials_render_and_write_the_heatmap_video(tmp_path):
+    scenario = load_scenario()
+    scenario.duration = 1.0
+    video = tmp_path / "gaze_heatmap.mp4"
+    m = run_trial(scenario, "shared_gaze", video_path=video).metrics
+    assert m["unknown_markers"] == 0
+    capture = cv2.VideoCapture(str(video))
+    # One frame per 1/30 s at half-frame offsets: 30 frames in 1 s, at the camera's 1280×720.
+    assert int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) == 30
+    ok, frame = capture.read()
+    assert ok and frame.shape == (720, 1280, 3)
+    assert frame.std() > 10  # a real picture, not a blank frame
