@@ -6,6 +6,8 @@ the world frame, with the angular velocity about the moving frame's origin.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -49,17 +51,41 @@ def rotation_angle(R_a: np.ndarray, R_b: np.ndarray) -> np.ndarray:
     return axis_angle(np.swapaxes(R_a, -1, -2) @ R_b)[1]
 
 
+def skew(v: np.ndarray) -> np.ndarray:
+    """[v]×, the cross-product matrix of v (..., 3) → (..., 3, 3): [v]×·w = v × w."""
+    v = np.asarray(v, dtype=float)
+    K = np.zeros(v.shape + (3,))
+    K[..., 0, 1], K[..., 0, 2] = -v[..., 2], v[..., 1]
+    K[..., 1, 0], K[..., 1, 2] = v[..., 2], -v[..., 0]
+    K[..., 2, 0], K[..., 2, 1] = -v[..., 1], v[..., 0]
+    return K
+
+
 def rotation_from_rotvec(phi: np.ndarray) -> np.ndarray:
-    """Rodrigues: exp([φ]×) = I + sinc(|φ|)·[φ]× + ½·sinc²(|φ|/2)·[φ]×², for φ (3,)."""
+    """Rodrigues: exp([φ]×) = I + (sin θ/θ)·[φ]× + ((1 − cos θ)/θ²)·[φ]×², θ = |φ|.
+
+    Vectorised: φ (..., 3) → (..., 3, 3). The second coefficient is written ½·(sin(θ/2)/(θ/2))²,
+    so both are exact at θ = 0 (1 and ½) and accurate near it.
+    """
     phi = np.asarray(phi, dtype=float)
-    angle = np.linalg.norm(phi)
-    K = np.array([[0.0, -phi[2], phi[1]],
-                  [phi[2], 0.0, -phi[0]],
-                  [-phi[1], phi[0], 0.0]])
-    # np.sinc(x) = sin(πx)/(πx); written this way both coefficients are exact at angle = 0.
-    a = np.sinc(angle / np.pi)
-    b = 0.5 * np.sinc(angle / (2.0 * np.pi)) ** 2
-    return np.eye(3) + a * K + b * (K @ K)
+    angle = np.sqrt(np.sum(phi * phi, axis=-1))
+    nonzero = angle > 0.0
+    safe = np.where(nonzero, angle, 1.0)
+    a = np.where(nonzero, np.sin(safe) / safe, 1.0)[..., None, None]
+    half = np.where(nonzero, np.sin(0.5 * safe) / (0.5 * safe), 1.0)[..., None, None]
+    K = skew(phi)
+    return np.eye(3) + a * K + 0.5 * half * half * (K @ K)
+
+
+def unit(v: np.ndarray) -> np.ndarray:
+    """v / |v| for one 3-vector (no checks: the callers know v is not zero)."""
+    return v / math.sqrt(float(v @ v))
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b of two 3-vectors (np.cross is ~20× slower on one pair)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
 
 
 def apply_twist(p: np.ndarray, R: np.ndarray, twist: np.ndarray,

@@ -11,21 +11,21 @@ import math
 
 import numpy as np
 
+from drake_sa.common.rotations import cross, rotation_from_rotvec, unit
 from drake_sa.common.seeding import random_stream
 from drake_sa.humans.eye_params import DEFAULT_PARAMS, GazeUserParams
-from drake_sa.humans.tracker_noise import _cross, _rotation, _unit
 
 
 def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
     """X_WC (4×4) of a camera at ``eye`` looking at ``target``: +z forward, +x right, +y down
     (Drake's RgbdSensor convention), with the image's up as close to ``up`` as possible."""
     eye = np.asarray(eye, dtype=float)
-    z = _unit(np.asarray(target, dtype=float) - eye)
-    x = _cross(z, np.asarray(up, dtype=float))
+    z = unit(np.asarray(target, dtype=float) - eye)
+    x = cross(z, np.asarray(up, dtype=float))
     if math.sqrt(float(x @ x)) < 1e-9:
         raise ValueError("look_at: the view direction is parallel to up")
-    x = _unit(x)
-    y = _cross(z, x)
+    x = unit(x)
+    y = cross(z, x)
     X = np.eye(4)
     X[:3, :3] = np.column_stack([x, y, z])
     X[:3, 3] = eye
@@ -72,6 +72,6 @@ def head_pose(t: float, params: GazeUserParams = DEFAULT_PARAMS,
             if base_X_WH is None else np.asarray(base_X_WH, dtype=float))
     rotvec, translation = head_motion(t, params, seed)
     X_BH = np.eye(4)
-    X_BH[:3, :3] = _rotation(rotvec)
+    X_BH[:3, :3] = rotation_from_rotvec(rotvec)
     X_BH[:3, 3] = translation
     return base @ X_BH

@@ -53,7 +53,7 @@ import numpy as np
 from drake_sa.autonomy.approach import desired_deflection
 from drake_sa.autonomy.grasps import PRE_GRASP_STANDOFF
 from drake_sa.autonomy.huber import REFERENCE_PARAMS, HuberParams, huber_slope, huber_value
-from drake_sa.common.rotations import axis_angle
+from drake_sa.common.rotations import axis_angle, rotation_from_rotvec
 from drake_sa.humans.joystick import clip_norm
 
 _log = logging.getLogger(__name__)
@@ -128,27 +128,6 @@ def stack_targets(p_per_goal: Sequence[np.ndarray], R_per_goal: Sequence[np.ndar
 # Q-values of many candidate deflections toward one target
 # --------------------------------------------------------------------------------------------
 
-def _rotations_from_rotvecs(phi: np.ndarray) -> np.ndarray:
-    """Rodrigues' formula for a stack of rotation vectors (K, 3) → (K, 3, 3).
-
-    The same formula as :func:`drake_sa.common.rotations.rotation_from_rotvec`, vectorised, because the
-    user scores dozens of candidates every control period.
-    """
-    phi = np.asarray(phi, dtype=float).reshape(-1, 3)
-    angle = np.sqrt(np.einsum("ki,ki->k", phi, phi))
-    K = np.zeros((len(phi), 3, 3))
-    K[:, 0, 1], K[:, 0, 2] = -phi[:, 2], phi[:, 1]
-    K[:, 1, 0], K[:, 1, 2] = phi[:, 2], -phi[:, 0]
-    K[:, 2, 0], K[:, 2, 1] = -phi[:, 1], phi[:, 0]
-    # sin θ/θ and (1 − cos θ)/θ² = ½·(sin(θ/2)/(θ/2))², both 1 and ½ at θ = 0 (np.sinc is the
-    # same but several times slower on small arrays).
-    nonzero = angle > 0.0
-    safe = np.where(nonzero, angle, 1.0)
-    a = np.where(nonzero, np.sin(safe) / safe, 1.0)
-    half = np.where(nonzero, np.sin(0.5 * safe) / (0.5 * safe), 1.0)
-    return np.eye(3) + a[:, None, None] * K + (0.5 * half * half)[:, None, None] * (K @ K)
-
-
 def _angles_to(R: np.ndarray, R_T: np.ndarray) -> np.ndarray:
     """Angle θ ∈ [0, π] of Rᵀ·R_T for a stack R (K, 3, 3) and one R_T, shape (K,).
 
@@ -177,7 +156,7 @@ def candidate_q_values(p: np.ndarray, R: np.ndarray, deflections: np.ndarray,
     R_T = np.asarray(R_T, dtype=float)
     offsets = p[None, :] + twists[:, 3:] * params.dt_la - p_T[None, :]
     d_next = np.sqrt(np.einsum("ki,ki->k", offsets, offsets))
-    theta_next = _angles_to(_rotations_from_rotvecs(twists[:, :3] * params.dt_la) @ R, R_T)
+    theta_next = _angles_to(rotation_from_rotvec(twists[:, :3] * params.dt_la) @ R, R_T)
     d = float(np.linalg.norm(p - p_T))
     theta = float(_angles_to(R[None], R_T)[0])
     cost = params.dt_la * (huber_slope(d, params.c, params.delta, params.k)

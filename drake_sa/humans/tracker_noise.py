@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 
+from drake_sa.common.rotations import rotation_from_rotvec, unit
 from drake_sa.common.seeding import random_stream
 from drake_sa.humans.eye_params import DEFAULT_PARAMS, GazeLabel, GazeUserParams
 from drake_sa.humans.eye_state import GazeState
@@ -64,39 +65,17 @@ def fixation_point_W(state: GazeState, targets: GazeTargets,
     return _target_point(state.kind, state.index, state.offset, state.u, targets, params)
 
 
-def _unit(v: np.ndarray) -> np.ndarray:
-    return v / math.sqrt(float(v @ v))
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a × b of two 3-vectors (np.cross is ~20× slower on one pair)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                     a[0] * b[1] - a[1] * b[0]])
-
-
-def _rotation(rotvec) -> np.ndarray:
-    """Rodrigues' formula for one rotation vector (the same as
-    :func:`drake_sa.common.rotations.rotation_from_rotvec`, without its np.sinc overhead)."""
-    x, y, z = (float(c) for c in rotvec)
-    angle = math.sqrt(x * x + y * y + z * z)
-    K = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-    if angle < 1e-8:  # second-order series: exact to round-off here
-        return np.eye(3) + K + 0.5 * (K @ K)
-    return (np.eye(3) + (math.sin(angle) / angle) * K
-            + ((1.0 - math.cos(angle)) / (angle * angle)) * (K @ K))
-
-
 def _direction_H(p_W: np.ndarray, X_WH: np.ndarray) -> np.ndarray:
     """Unit direction from H's origin to p_W, in H."""
     X_WH = np.asarray(X_WH, dtype=float)
-    return _unit((p_W - X_WH[:3, 3]) @ X_WH[:3, :3])
+    return unit((p_W - X_WH[:3, 3]) @ X_WH[:3, :3])
 
 
 def _slerp(a: np.ndarray, b: np.ndarray, s: float) -> np.ndarray:
     angle = math.acos(min(max(float(a @ b), -1.0), 1.0))
     if angle < 1e-9:
         return b
-    return _unit((math.sin((1 - s) * angle) * a + math.sin(s * angle) * b) / math.sin(angle))
+    return unit((math.sin((1 - s) * angle) * a + math.sin(s * angle) * b) / math.sin(angle))
 
 
 def true_gaze_direction_H(state: GazeState, targets: GazeTargets, X_WH: np.ndarray,
@@ -115,24 +94,9 @@ def true_gaze_direction_H(state: GazeState, targets: GazeTargets, X_WH: np.ndarr
     return _slerp(d_prev, d, tau * tau * tau * (10.0 + tau * (-15.0 + 6.0 * tau)))
 
 
-def _rotate_vector(rotvec, v) -> np.ndarray:
-    """exp([rotvec]×)·v by Rodrigues' formula, in Python floats (small numpy ops cost more)."""
-    kx, ky, kz = (float(c) for c in rotvec)
-    x, y, z = (float(c) for c in v)
-    angle = math.sqrt(kx * kx + ky * ky + kz * kz)
-    if angle == 0.0:
-        return np.array([x, y, z])
-    kx, ky, kz = kx / angle, ky / angle, kz / angle
-    c, s = math.cos(angle), math.sin(angle)
-    dot = (kx * x + ky * y + kz * z) * (1.0 - c)
-    return np.array([x * c + (ky * z - kz * y) * s + kx * dot,
-                     y * c + (kz * x - kx * z) * s + ky * dot,
-                     z * c + (kx * y - ky * x) * s + kz * dot])
-
-
 def apply_tracker_offset(state: GazeState, direction_H: np.ndarray) -> np.ndarray:
     """``direction_H`` turned by the trial's constant tracker offset (about the head's x, y)."""
-    return _rotate_vector((state.bias_x, state.bias_y, 0.0), direction_H)
+    return rotation_from_rotvec((state.bias_x, state.bias_y, 0.0)) @ direction_H
 
 
 def _tangent_rotate(d: np.ndarray, a: float, b: float) -> np.ndarray:
@@ -146,8 +110,8 @@ def _tangent_rotate(d: np.ndarray, a: float, b: float) -> np.ndarray:
     norm = math.sqrt(e1[0] * e1[0] + e1[1] * e1[1] + e1[2] * e1[2])
     e1 = (e1[0] / norm, e1[1] / norm, e1[2] / norm)
     e2 = (y * e1[2] - z * e1[1], z * e1[0] - x * e1[2], x * e1[1] - y * e1[0])
-    return _rotate_vector(((e2[0] * a - e1[0] * b), (e2[1] * a - e1[1] * b),
-                           (e2[2] * a - e1[2] * b)), (x, y, z))
+    rotvec = (e2[0] * a - e1[0] * b, e2[1] * a - e1[1] * b, e2[2] * a - e1[2] * b)
+    return rotation_from_rotvec(rotvec) @ np.array([x, y, z])
 
 
 def sample_stream(seed: int, frame: int) -> np.random.Generator:
