@@ -63,7 +63,7 @@ def evaluate_goals(p: np.ndarray, R: np.ndarray, user_twist: np.ndarray, targets
     g, G = targets.goal_of_target, targets.num_goals
     # As the reference, the action is the gradient at the pose the user's twist leads to.
     V_t, Q_t, Q0_t, a_t = evaluate_targets(p, R, user_twist, targets.p_WT, targets.R_WT, params)
-    aggregate = Aggregate.parse(aggregate)
+    aggregate = Aggregate.parse(aggregate, "aggregate")
     if aggregate == Aggregate.MIN:
         best = goal_argmin(V_t, g, G)
         return GoalEvaluation(V_t[best], Q_t[best], Q0_t[best], a_t[best])

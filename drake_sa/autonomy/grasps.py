@@ -119,7 +119,7 @@ def grasp_kind(geometry: ObjectGeometry) -> GraspKind:
 def grasp_targets(geometry: ObjectGeometry, kind: GraspKind | str,
                   count: int) -> tuple[np.ndarray, np.ndarray]:
     """Grasp target poses (p_WT (T,3), R_WT (T,3,3)) of the given kind."""
-    kind = GraspKind.parse(kind)
+    kind = GraspKind.parse(kind, "grasp kind")
     kind = grasp_kind(geometry) if kind == GraspKind.AUTO else kind
     return side_grasps(geometry, count) if kind == GraspKind.SIDE else top_grasps(geometry, count)
 

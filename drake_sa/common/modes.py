@@ -25,12 +25,14 @@ class Mode(str, enum.Enum):
         return tuple(m.value for m in cls)
 
     @classmethod
-    def parse(cls, text: str | Mode) -> Mode:
-        """The member spelled ``text``; ValueError naming the known ones otherwise."""
+    def parse(cls, text: str | Mode, field: str = "") -> Mode:
+        """The member spelled ``text``; a ValueError naming ``field`` (when given) and the known
+        spellings otherwise."""
         try:
             return cls(text)
         except ValueError:
-            raise ValueError(f"'{text}' is not one of {', '.join(cls.names())}") from None
+            where = f"{field}: " if field else ""
+            raise ValueError(f"{where}'{text}' is not one of {', '.join(cls.names())}") from None
 
 
 __all__ = ["Mode"]

@@ -85,7 +85,7 @@ def gaze_log_likelihood(z: np.ndarray, centres: np.ndarray, sigma_px: float,
 
     Shapes: z (2,), centres (G, 2) pixels, visible (G,) bool or None (all visible); result (G,).
     """
-    out_of_view = OutOfView.parse(out_of_view)
+    out_of_view = OutOfView.parse(out_of_view, "out_of_view")
     if not (np.isfinite(sigma_px) and sigma_px > 0.0):
         raise ValueError(f"sigma_px must be positive and finite, got {sigma_px}")
     if not 0.0 <= robot_weight <= 1.0:  # also rejects NaN

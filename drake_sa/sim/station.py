@@ -33,7 +33,7 @@ from drake_sa.errors import ScenarioError, UnreachableGoal
 from drake_sa.sim.scenario import Scenario
 from drake_sa.common.seeding import random_stream
 from drake_sa.sim.systems.end_effector_pose import EndEffectorPose
-from drake_sa.gaze.systems.gaze_camera import add_world_camera, world_camera_intrinsics
+from drake_sa.sim.world_camera import add_world_camera, world_camera_intrinsics
 from drake_sa.humans.systems.head_pose_source import HeadPoseSource
 from drake_sa.sim.systems.twist_to_pose_target import TwistToPoseTarget
 

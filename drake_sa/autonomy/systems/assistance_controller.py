@@ -53,7 +53,7 @@ class AssistanceController(LeafSystem):
                  alpha: float | None = None, fix_magnitude: bool = False, true_goal: int = -1,
                  oracle_gains: tuple[float, float] = (40.0, 10.0)):
         super().__init__()
-        policy = AssistancePolicy.parse(policy)
+        policy = AssistancePolicy.parse(policy, "AssistanceController: policy")
         if policy == AssistancePolicy.ORACLE and not 0 <= true_goal < targets.num_goals:
             raise ValueError("the oracle needs the true goal's index")
         self._targets, self._scaling, self._policy = targets, np.asarray(scaling), policy

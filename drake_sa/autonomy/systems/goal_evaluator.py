@@ -33,7 +33,7 @@ class GoalEvaluator(LeafSystem):
                  aggregate: Aggregate | str = Aggregate.MIN, temperature: float = 1.0):
         super().__init__()
         self._targets, self._params = targets, params
-        self._aggregate, self._temperature = Aggregate.parse(aggregate), temperature
+        self._aggregate, self._temperature = Aggregate.parse(aggregate, "GoalEvaluator: aggregate"), temperature
         self._X_WE_input = self.DeclareAbstractInputPort("X_WE", AbstractValue.Make(RigidTransform()))
         self._V_WE_user_input = self.DeclareVectorInputPort("V_WE_user", 6)
         self.DeclareAbstractOutputPort(

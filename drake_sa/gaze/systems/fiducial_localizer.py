@@ -113,7 +113,7 @@ class FiducialLocalizer(LeafSystem):
                 facing test (None: no test).
         """
         super().__init__()
-        mode = Localization.parse(mode)
+        mode = Localization.parse(mode, "FiducialLocalizer: mode")
         self._objects = list(objects)
         self._marker_to_object = dict(marker_to_object)
         self._corners_W = {int(i): np.asarray(c, dtype=float).reshape(4, 3)

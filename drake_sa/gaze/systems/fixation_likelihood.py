@@ -73,7 +73,7 @@ class FixationGoalLikelihood(LeafSystem):
             out_of_view: how an object out of view is scored (``gaze_log_likelihood``).
         """
         super().__init__()
-        filter = FilterKind.parse(filter)
+        filter = FilterKind.parse(filter, "FixationGoalLikelihood: filter")
         self._G = int(num_goals)
         self._sigma_px = sigma_pixels(sigma_deg, K)
         self._min_confidence = float(min_confidence)

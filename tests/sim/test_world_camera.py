@@ -29,8 +29,8 @@ from drake_sa.gaze import fiducials as F
 from drake_sa.humans.head_motion import base_head_pose, look_at
 from drake_sa.sim.scenario import load_scenario
 from drake_sa.sim.station import make_parser
-from drake_sa.gaze.systems.gaze_camera import (GazeCamera, WorldCamera, add_world_camera,
-                                          direction_to_pixel)
+from drake_sa.gaze.systems.gaze_camera import GazeCamera, direction_to_pixel
+from drake_sa.sim.world_camera import WorldCamera, add_world_camera
 from drake_sa.humans.systems.head_pose_source import FRAME_NAME, SOURCE_NAME, HeadPoseSource
 
 WIDTH, HEIGHT, FOV_Y, FPS = 1280, 720, math.radians(60.0), 30.0
