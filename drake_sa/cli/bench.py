@@ -1,4 +1,4 @@
-"""``drake-sa bench``: real-time factors of the diagrams and the per-tick cost of the policy."""
+"""``drake-sa bench``: real-time factors, where the time goes, and the policy's scaling."""
 
 from __future__ import annotations
 
@@ -10,34 +10,65 @@ from pathlib import Path
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "bench", help="measure speed and scaling",
-        description="Real-time factors of the diagrams and the per-tick cost of the policy. "
-        "Figures, not pass/fail: these machines are shared and noisy, so compare the ratios "
-        "measured in one run.")
+        description="Real-time factors of the teleop, projected-gaze and rendered-gaze diagrams, "
+        "run interleaved over several repeats (median and spread), milliseconds per simulated "
+        "second of each stage, study throughput with 1 and 2 jobs, and the policy's cost per "
+        "tick. Figures, not pass/fail: compare the ratios measured in one run.")
     p.add_argument("--json", type=Path, default=None, metavar="PATH",
-                   help="also write the figures as JSON")
-    p.add_argument("--sim-time", type=float, default=5.0,
-                   help="simulated seconds per real-time-factor run (default: %(default)s)")
+                   help="also write every figure (each repeat included) as JSON")
+    p.add_argument("--sim-time", type=float, default=3.0,
+                   help="simulated seconds of (a) and (b) per repeat (default: %(default)s)")
+    p.add_argument("--render-time", type=float, default=1.0,
+                   help="simulated seconds of (c) per repeat (default: %(default)s)")
+    p.add_argument("--repeats", type=int, default=3,
+                   help="interleaved repeats of (a), (b), (c) (default: %(default)s)")
+    p.add_argument("--study", action=argparse.BooleanOptionalAction, default=True,
+                   help="measure study throughput with --jobs 1 and 2 (default: on)")
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from drake_sa.errors import DrakeSaError
     from drake_sa.sim.bench import run_bench
 
-    report = run_bench(args.sim_time)
-    _print(report)
+    for flag, value in (("--sim-time", args.sim_time), ("--render-time", args.render_time)):
+        if not 0 < value < 3600:
+            raise DrakeSaError(f"{flag} must be in (0, 3600) s, got {value}")
+    if args.repeats < 1:
+        raise DrakeSaError(f"--repeats must be at least 1, got {args.repeats}")
+    if args.json is not None and (args.json.is_dir() or not args.json.parent.is_dir()):
+        raise DrakeSaError(f"--json {args.json}: not a file in an existing folder")
+    report = run_bench(args.sim_time, args.render_time, args.repeats, args.study)
+    print_report(report)
     if args.json is not None:
         args.json.write_text(json.dumps(report, indent=2) + "\n")
     return 0
 
 
-def _print(report: dict) -> None:
-    rtf = report["realtime_factor"]
-    print("real-time factor (simulated s per wall s; > 1 is faster than real time)")
-    print(f"  (a) teleop, plant + diff IK + simulated user   {rtf['teleop']:6.2f}")
-    print(f"  (b) shared_gaze, projected fiducials            {rtf['shared_gaze_projected']:6.2f}")
-    print(f"  (c) shared_gaze, 30 Hz rendering + AprilTags    {rtf['shared_gaze_rendered']:6.2f}")
-    print(f"  wall time (b)/(a) for the same simulated time   "
-          f"{report['wall_ratio_shared_gaze_over_teleop']:6.2f}")
+def print_report(report: dict) -> None:
+    rtf, ratio = report["realtime_factor"], report["wall_ratio_shared_gaze_over_teleop"]
+
+    def spread(figure: dict) -> str:
+        return f"{figure['median']:6.2f}  [{figure['min']:.2f}, {figure['max']:.2f}]"
+
+    print(f"real-time factor (simulated s per wall s; > 1 is faster than real time), median "
+          f"[min, max] of {report['repeats']} interleaved repeats")
+    print(f"  (a) teleop, plant + diff IK + simulated user   {spread(rtf['teleop'])}")
+    print(f"  (b) shared_gaze, projected fiducials            "
+          f"{spread(rtf['shared_gaze_projected'])}")
+    print(f"  (c) shared_gaze, 30 Hz rendering + AprilTags    "
+          f"{spread(rtf['shared_gaze_rendered'])}")
+    print(f"  wall time (b)/(a) for the same simulated time   {spread(ratio)}")
+    print("where (c)'s time goes, ms of wall time per simulated second")
+    stages = report["stage_ms_per_sim_s"]
+    for stage, ms in stages.items():
+        print(f"  {stage:<16}{ms:9.1f}")
+    print(f"  {'total':<16}{sum(stages.values()):9.1f}")
+    if "study" in report:
+        s = report["study"]
+        print(f"study throughput: {s['trials_per_minute_jobs_1']:.1f} trials/min with --jobs 1, "
+              f"{s['trials_per_minute_jobs_2']:.1f} with --jobs 2 "
+              f"(ratio {s['ratio_jobs_2_over_1']:.2f})")
     print("belief update + QMDP command per tick")
     for n, ms in report["policy_tick_ms"].items():
         print(f"  {int(n):5d} targets  {ms:8.3f} ms")

@@ -1,42 +1,178 @@
-"""``drake-sa bench``: real-time factors of the diagrams and the per-tick cost of the policy.
+"""Speed figures: real-time factors of the diagrams, where their time goes, and the policy's scaling.
 
-Figures, not pass/fail: these machines are shared and noisy, so compare the ratios measured in
-one run. :func:`run_bench` returns the figures; ``drake-sa bench`` prints and saves them.
+Figures, not pass/fail. These machines are shared and noisy, so the three diagrams (a) teleop,
+(b) shared_gaze with projected fiducials and (c) shared_gaze rendered with detected AprilTags run
+interleaved, (a) (b) (c) (a) (b) (c) ..., and each figure is the median over the repeats with its
+spread (min, max): a burst of load from elsewhere lands in one repeat, not in one case.
+
+The per-stage breakdown runs case (c) once under cProfile and charges each Python LeafSystem's
+callbacks to its stage (the simulated user, the eyes, render, detection, likelihood, belief,
+controller; ``render`` is the world camera's sampler waiting for the RgbdSensor), ``diff_ik`` is the
+DifferentialInverseKinematicsIntegrator's update timed on its own, ``plant`` is the rest (the
+MultibodyPlant step, the servo and SceneGraph, all C++), and ``meshcat`` is what case (b) costs
+more with Meshcat and the displays on. The profile's shares are scaled to the unprofiled wall
+time, so the stages sum to it (cProfile slows Python more than C++: read the Python stages as
+upper bounds).
 """
 
 from __future__ import annotations
 
+import cProfile
 import logging
+import pstats
+import statistics
 import time
-from pathlib import Path
+from collections.abc import Callable
 
 import numpy as np
+from pydrake.geometry import Meshcat
+from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 
-from drake_sa.sim.diagram import build_diagram
-from drake_sa.autonomy.goal_policy import TargetSet, evaluate_goals
 from drake_sa.autonomy.assistance import qmdp_assistance
 from drake_sa.autonomy.belief import maxent_update, uniform_log
+from drake_sa.autonomy.goal_policy import TargetSet, evaluate_goals
+from drake_sa.common.paths import DEFAULT_SCENARIO
 from drake_sa.common.rotations import rotation_from_rotvec
-from drake_sa.sim.scenario import DEFAULT_SCENARIO, load_scenario
+from drake_sa.sim.diagram import TrialDiagram, build_diagram
+from drake_sa.sim.scenario import load_scenario
 
 #: Targets per tick for the policy's scaling curve (G goals × 10 targets each, or 3 × 1).
 TARGET_COUNTS = (3, 30, 300, 3000)
+#: The interleaved cases: (condition, localisation).
+CASES = {"teleop": ("teleop", "projected"),
+         "shared_gaze_projected": ("shared_gaze", "projected"),
+         "shared_gaze_rendered": ("shared_gaze", "detected")}
+#: Source files of the Python systems, by the stage their callbacks are charged to.
+STAGE_FILES = {
+    "simulated_user": ("humans/systems/joystick_user_model.py", "humans/systems/joystick_input.py"),
+    "eyes": ("humans/systems/simulated_eyes.py", "humans/systems/head_pose_source.py",
+             "gaze/systems/gaze_camera.py"),
+    # The world camera's sampler evaluates the RgbdSensor's image: its time is the render.
+    "render": ("sim/world_camera.py",),
+    "detection": ("gaze/systems/fiducial_localizer.py",),
+    "likelihood": ("gaze/systems/fixation_likelihood.py", "gaze/systems/gripper_gaze_weight.py"),
+    "belief": ("autonomy/systems/goal_belief_estimator.py", "autonomy/systems/goal_evaluator.py"),
+    "controller": ("autonomy/systems/assistance_controller.py",
+                   "sim/systems/twist_to_pose_target.py", "sim/systems/end_effector_pose.py"),
+}
+STAGES = ("plant", "diff_ik", *STAGE_FILES, "meshcat")
 
 
-def realtime_factor(condition: str, sim_time: float, localization: str = "projected",
-                    scenario_path: Path = DEFAULT_SCENARIO) -> tuple[float, float]:
-    """(simulated seconds per wall second, wall seconds) of one trial without success stop."""
-    scenario = load_scenario(scenario_path)
+def _trial(condition: str, localization: str, meshcat: Meshcat | None = None) -> TrialDiagram:
+    scenario = load_scenario(DEFAULT_SCENARIO)
     scenario.gaze.localization = localization
-    trial = build_diagram(scenario, condition)
+    scenario.gaze.video = False
+    return build_diagram(scenario, condition, meshcat)
+
+
+def _simulate(trial: TrialDiagram, sim_time: float) -> float:
+    """Wall seconds to simulate ``sim_time`` of a trial from a fresh context (no success stop).
+
+    A diagram can be simulated again and again: all it changes lives in the context."""
     simulator = Simulator(trial.diagram)
     trial.station.initialize(simulator.get_mutable_context())
     simulator.Initialize()
     start = time.perf_counter()
     simulator.AdvanceTo(sim_time)
-    wall = time.perf_counter() - start
-    return sim_time / wall, wall
+    return time.perf_counter() - start
+
+
+
+
+def _spread(values: list[float]) -> dict[str, float | list[float]]:
+    return {"median": statistics.median(values), "min": min(values), "max": max(values),
+            "runs": values}
+
+
+def interleaved_realtime_factors(sim_time: float, render_time: float,
+                                 repeats: int) -> dict[str, dict]:
+    """Each case's real-time factor and the wall ratio (b)/(a), over interleaved repeats."""
+    trials = {name: _trial(*case) for name, case in CASES.items()}
+    rtf: dict[str, list[float]] = {name: [] for name in CASES}
+    ratio = []
+    for _ in range(repeats):
+        walls = {}
+        for name, (_, localization) in CASES.items():
+            duration = render_time if localization == "detected" else sim_time
+            walls[name] = _simulate(trials[name], duration)
+            rtf[name].append(duration / walls[name])
+        ratio.append(walls["shared_gaze_projected"] / walls["teleop"])
+    return {"realtime_factor": {name: _spread(v) for name, v in rtf.items()},
+            "wall_ratio_shared_gaze_over_teleop": _spread(ratio)}
+
+
+def _diff_ik_seconds_per_update(trial: TrialDiagram, repeats: int = 200) -> float:
+    """The differential-IK integrator's own update (one QP), timed on a context of its own with
+    its inputs fixed where the trial starts: the target 1 cm ahead of the hand."""
+    simulator = Simulator(trial.diagram)
+    root = simulator.get_mutable_context()
+    trial.station.initialize(root)
+    diff_ik = trial.station.diagram.GetSubsystemByName("diff_ik")
+    start_context = diff_ik.GetMyContextFromRoot(root)
+    X_AE = diff_ik.GetInputPort("X_AE_desired").Eval(start_context)
+    state = [start_context.get_discrete_state(i).CopyToVector()
+             for i in range(start_context.num_discrete_state_groups())]
+    context = diff_ik.CreateDefaultContext()
+    for i, value in enumerate(state):
+        context.SetDiscreteState(i, value)
+    diff_ik.GetInputPort("X_AE_desired").FixValue(
+        context, RigidTransform(X_AE.rotation(), X_AE.translation() + [0.01, 0.0, 0.0]))
+    for name in ("robot_state", "use_robot_state"):
+        if diff_ik.HasInputPort(name):
+            port = diff_ik.GetInputPort(name)
+            port.FixValue(context, np.zeros(port.size()) if name == "robot_state" else False)
+    start = time.perf_counter()
+    for _ in range(repeats):
+        context.SetDiscreteState(0, state[0])  # invalidates the cached update: each call solves
+        diff_ik.EvalUniquePeriodicDiscreteUpdate(context)
+    return (time.perf_counter() - start) / repeats
+
+
+def _stage_of(filename: str) -> str | None:
+    path = filename.replace("\\", "/")
+    for stage, files in STAGE_FILES.items():
+        if any(path.endswith("drake_sa/" + f) for f in files):
+            return stage
+    return None
+
+
+def _profile_shares(run: Callable[[], None]) -> dict[str, float]:
+    """Seconds per stage of ``run`` under cProfile, and its total as ``_total``."""
+    profiler = cProfile.Profile()
+    profiler.enable()
+    start = time.perf_counter()
+    run()
+    total = time.perf_counter() - start
+    profiler.disable()
+    stats = pstats.Stats(profiler).stats
+    seconds = {stage: 0.0 for stage in STAGE_FILES}
+    for (filename, _, _), (_, _, _, _, callers) in stats.items():
+        stage = _stage_of(filename)
+        # A stage's own time: its callbacks' cumulative time, counted where Drake (not another
+        # of our systems) called them, so nested evaluations are not counted twice.
+        if stage is not None:
+            seconds[stage] += sum(ct for caller, (_, _, _, ct) in callers.items()
+                                  if _stage_of(caller[0]) is None)
+    seconds["_total"] = total
+    return seconds
+
+
+def stage_breakdown(render_time: float) -> dict[str, float]:
+    """Milliseconds of wall time per simulated second, per stage, of case (c)."""
+    trial = _trial("shared_gaze", "detected")
+    wall = _simulate(trial, render_time)
+    profiled = _profile_shares(lambda: _simulate(trial, render_time))
+    scale = wall / profiled.pop("_total")
+    ms = {stage: 1e3 * s * scale / render_time for stage, s in profiled.items()}
+    period = load_scenario(DEFAULT_SCENARIO).controller.control_period
+    ms["diff_ik"] = 1e3 * _diff_ik_seconds_per_update(trial) / period
+    ms["plant"] = max(1e3 * wall / render_time - sum(ms.values()), 0.0)
+    # Meshcat by difference: case (b) with the visualizer and the displays, and without.
+    with_meshcat = _simulate(_trial("shared_gaze", "projected", Meshcat()), render_time)
+    without = _simulate(_trial("shared_gaze", "projected"), render_time)
+    ms["meshcat"] = max(1e3 * (with_meshcat - without) / render_time, 0.0)
+    return {stage: ms[stage] for stage in STAGES}
 
 
 def policy_tick_seconds(num_targets: int, repeats: int, seed: int = 0) -> float:
@@ -45,8 +181,7 @@ def policy_tick_seconds(num_targets: int, repeats: int, seed: int = 0) -> float:
     per_goal = 1 if num_targets < 10 else 10
     num_goals = num_targets // per_goal
     goals = [(rng.uniform(-0.5, 0.5, (per_goal, 3)),
-              np.stack([rotation_from_rotvec(v) for v in rng.normal(size=(per_goal, 3))]))
-             for _ in range(num_goals)]
+              rotation_from_rotvec(rng.normal(size=(per_goal, 3)))) for _ in range(num_goals)]
     targets = TargetSet.stack(goals)
     log_b = uniform_log(num_goals)
     user = np.array([0.1, 0.0, 0.0, 0.1, 0.1, 0.0])
@@ -60,24 +195,44 @@ def policy_tick_seconds(num_targets: int, repeats: int, seed: int = 0) -> float:
     return (time.perf_counter() - start) / repeats
 
 
-def run_bench(sim_time: float = 5.0, render_time: float = 2.0) -> dict:
+def study_throughput(trials_per_run: int = 4, duration: float = 3.0) -> dict[str, float]:
+    """Trials per wall minute of a small study with --jobs 1 and 2, and their ratio."""
+    import tempfile
+    from pathlib import Path
+
+    from drake_sa.study.plan import StudyConfig
+    from drake_sa.study.run import run_study
+
+    config = StudyConfig(users=trials_per_run // 2, scenes=1, conditions=("teleop", "shared"),
+                         duration=duration)
+    per_minute = {}
+    for jobs in (1, 2):
+        with tempfile.TemporaryDirectory() as out:
+            start = time.perf_counter()
+            run_study(config, Path(out), jobs=jobs, progress=False)
+            per_minute[jobs] = 60.0 * trials_per_run / (time.perf_counter() - start)
+    return {"trials_per_minute_jobs_1": per_minute[1], "trials_per_minute_jobs_2": per_minute[2],
+            "ratio_jobs_2_over_1": per_minute[2] / per_minute[1]}
+
+
+def run_bench(sim_time: float = 3.0, render_time: float = 1.0, repeats: int = 3,
+              study: bool = True) -> dict:
+    """Every figure of ``drake-sa bench`` (see the module docstring)."""
     logging.disable(logging.WARNING)
     try:
-        rtf_teleop, wall_teleop = realtime_factor("teleop", sim_time)
-        rtf_gaze, wall_gaze = realtime_factor("shared_gaze", sim_time, "projected")
-        rtf_render, _ = realtime_factor("shared_gaze", render_time, "detected")
+        report = interleaved_realtime_factors(sim_time, render_time, repeats)
+        report["stage_ms_per_sim_s"] = stage_breakdown(render_time)
+        if study:
+            report["study"] = study_throughput()
     finally:
         logging.disable(logging.NOTSET)
     ticks = {n: policy_tick_seconds(n, max(20, 3000 // n)) for n in TARGET_COUNTS}
     counts = np.array(TARGET_COUNTS, dtype=float)
     seconds = np.array([ticks[n] for n in TARGET_COUNTS])
     slope, intercept = np.polyfit(counts, seconds, 1)
-    return {
-        "realtime_factor": {"teleop": rtf_teleop, "shared_gaze_projected": rtf_gaze,
-                            "shared_gaze_rendered": rtf_render},
-        "wall_ratio_shared_gaze_over_teleop": wall_gaze / wall_teleop,
+    report.update({
         "policy_tick_ms": {str(n): 1e3 * ticks[n] for n in TARGET_COUNTS},
         "policy_tick_fit": {"ms_fixed": 1e3 * intercept, "us_per_target": 1e6 * slope},
-        "sim_time_s": sim_time,
-        "render_sim_time_s": render_time,
-    }
+        "sim_time_s": sim_time, "render_sim_time_s": render_time, "repeats": repeats,
+    })
+    return report

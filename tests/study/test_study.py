@@ -220,11 +220,13 @@ def test_a_small_study_writes_every_file_with_one_row_per_trial(small_study):
     assert "18 trials (0 raised errors, 0 went NaN and were stopped)" in text
 
 
-def test_the_summary_does_not_depend_on_the_number_of_jobs(small_study, tmp_path):
-    out, _ = small_study
-    run_study(StudyConfig(**SMALL), tmp_path, jobs=1, progress=False)
-    assert (tmp_path / "summary.json").read_bytes() == (out / "summary.json").read_bytes()
-    assert (tmp_path / "p_true.csv").read_bytes() == (out / "p_true.csv").read_bytes()
+def test_the_summary_does_not_depend_on_the_number_of_jobs(tmp_path):
+    # Four trials are enough for the two workers to finish out of order.
+    config = StudyConfig(users=2, scenes=1, conditions=("teleop", "shared_gaze"), duration=8.0)
+    run_study(config, tmp_path / "one", jobs=1, progress=False)
+    run_study(config, tmp_path / "two", jobs=2, progress=False)
+    for name in ("summary.json", "p_true.csv"):
+        assert (tmp_path / "one" / name).read_bytes() == (tmp_path / "two" / name).read_bytes()
 
 
 def test_ray_runs_the_same_trials_as_the_local_pool():
