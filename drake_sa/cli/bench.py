@@ -30,6 +30,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from drake_sa.errors import DrakeSaError
     from drake_sa.sim.bench import run_bench
+    from drake_sa.study.run import study_throughput
 
     for flag, value in (("--sim-time", args.sim_time), ("--render-time", args.render_time)):
         if not 0 < value < 3600:
@@ -38,7 +39,9 @@ def run(args: argparse.Namespace) -> int:
         raise DrakeSaError(f"--repeats must be at least 1, got {args.repeats}")
     if args.json is not None and (args.json.is_dir() or not args.json.parent.is_dir()):
         raise DrakeSaError(f"--json {args.json}: not a file in an existing folder")
-    report = run_bench(args.sim_time, args.render_time, args.repeats, args.study)
+    report = run_bench(args.sim_time, args.render_time, args.repeats)
+    if args.study:
+        report["study"] = study_throughput()
     print_report(report)
     if args.json is not None:
         args.json.write_text(json.dumps(report, indent=2) + "\n")

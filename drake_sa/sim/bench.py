@@ -195,35 +195,12 @@ def policy_tick_seconds(num_targets: int, repeats: int, seed: int = 0) -> float:
     return (time.perf_counter() - start) / repeats
 
 
-def study_throughput(trials_per_run: int = 4, duration: float = 3.0) -> dict[str, float]:
-    """Trials per wall minute of a small study with --jobs 1 and 2, and their ratio."""
-    import tempfile
-    from pathlib import Path
-
-    from drake_sa.study.plan import StudyConfig
-    from drake_sa.study.run import run_study
-
-    config = StudyConfig(users=trials_per_run // 2, scenes=1, conditions=("teleop", "shared"),
-                         duration=duration)
-    per_minute = {}
-    for jobs in (1, 2):
-        with tempfile.TemporaryDirectory() as out:
-            start = time.perf_counter()
-            run_study(config, Path(out), jobs=jobs, progress=False)
-            per_minute[jobs] = 60.0 * trials_per_run / (time.perf_counter() - start)
-    return {"trials_per_minute_jobs_1": per_minute[1], "trials_per_minute_jobs_2": per_minute[2],
-            "ratio_jobs_2_over_1": per_minute[2] / per_minute[1]}
-
-
-def run_bench(sim_time: float = 3.0, render_time: float = 1.0, repeats: int = 3,
-              study: bool = True) -> dict:
+def run_bench(sim_time: float = 3.0, render_time: float = 1.0, repeats: int = 3) -> dict:
     """Every figure of ``drake-sa bench`` (see the module docstring)."""
     logging.disable(logging.WARNING)
     try:
         report = interleaved_realtime_factors(sim_time, render_time, repeats)
         report["stage_ms_per_sim_s"] = stage_breakdown(render_time)
-        if study:
-            report["study"] = study_throughput()
     finally:
         logging.disable(logging.NOTSET)
     ticks = {n: policy_tick_seconds(n, max(20, 3000 // n)) for n in TARGET_COUNTS}

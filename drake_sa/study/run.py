@@ -300,3 +300,19 @@ def _run_record(jobs: int, backend: str, wall: float) -> dict:
             "machine": {"platform": platform.platform(), "cpu": cpu, "cpus": os.cpu_count(),
                         "python": platform.python_version(),
                         "drake": importlib.metadata.version("drake")}}
+
+
+def study_throughput(trials_per_run: int = 4, duration: float = 3.0) -> dict[str, float]:
+    """Trials per wall minute of a small study with --jobs 1 and 2, and their ratio."""
+    import tempfile
+
+    config = StudyConfig(users=trials_per_run // 2, scenes=1, conditions=("teleop", "shared"),
+                         duration=duration)
+    per_minute = {}
+    for jobs in (1, 2):
+        with tempfile.TemporaryDirectory() as out:
+            start = time.perf_counter()
+            run_study(config, Path(out), jobs=jobs, progress=False)
+            per_minute[jobs] = 60.0 * trials_per_run / (time.perf_counter() - start)
+    return {"trials_per_minute_jobs_1": per_minute[1], "trials_per_minute_jobs_2": per_minute[2],
+            "ratio_jobs_2_over_1": per_minute[2] / per_minute[1]}
