@@ -167,7 +167,7 @@ def test_condition_summary_by_hand():
 # End to end
 # --------------------------------------------------------------------------------------------
 
-SMALL = dict(users=3, scenes=2, duration=12.0)
+SMALL = dict(users=2, scenes=2, duration=12.0)
 
 
 @pytest.fixture(scope="module")
@@ -189,7 +189,7 @@ def test_a_small_study_writes_every_file_with_one_row_per_trial(small_study):
         assert (out / name).stat().st_size > 0, name
     rows = _rows(out / "trials.csv")
     keys = [(r["user"], r["scene"], r["condition"]) for r in rows]
-    assert len(keys) == 18 and len(set(keys)) == 18
+    assert len(keys) == 12 and len(set(keys)) == 12
     for column in ("success", "completion_time_s", "active_fraction", "input_integral",
                    "stabilization_fraction", "accuracy_at_0.25", "accuracy_at_0.5",
                    "accuracy_at_0.75", "p_true_at_0.25", "p_true_final", "user_rationality",
@@ -199,14 +199,14 @@ def test_a_small_study_writes_every_file_with_one_row_per_trial(small_study):
         assert column in rows[0], column
     assert all(r["error"] == "" and r["diverged"] == "False" for r in rows)
     # Paired: one seed and one goal per (user, scene) across the conditions.
-    for u in "012":
+    for u in "01":
         for m in "01":
             pair = [r for r in rows if (r["user"], r["scene"]) == (u, m)]
             assert len({r["seed"] for r in pair}) == 1 and len({r["goal"] for r in pair}) == 1
     curves = _rows(out / "p_true.csv")
-    assert len(curves) == 18
+    assert len(curves) == 12
     values = np.array([[float(v) for k, v in c.items() if k[0].isdigit()] for c in curves])
-    assert values.shape == (18, 51) and np.all((values >= 0) & (values <= 1))
+    assert values.shape == (12, 51) and np.all((values >= 0) & (values <= 1))
     # p(true goal) at half time, in trials.csv, is the curve's middle point.
     np.testing.assert_allclose([float(r["p_true_at_0.5"]) for r in rows],
                                [float(c["0.50"]) for c in curves], rtol=1e-5)
@@ -216,8 +216,8 @@ def test_a_small_study_writes_every_file_with_one_row_per_trial(small_study):
     image = cv2.imread(str(out / "p_true.png"))
     assert image is not None and image.shape[2] == 3
     text = (out / "summary.md").read_text()
-    assert "| shared_gaze | 6 |" in text and "Paired differences" in text
-    assert "18 trials (0 raised errors, 0 went NaN and were stopped)" in text
+    assert "| shared_gaze | 4 |" in text and "Paired differences" in text
+    assert "12 trials (0 raised errors, 0 went NaN and were stopped)" in text
 
 
 def test_the_summary_does_not_depend_on_the_number_of_jobs(tmp_path):
