@@ -68,8 +68,12 @@ class RobotConfig:
         default_factory=lambda: [400.0, 800.0, 400.0, 400.0, 100.0, 100.0, 100.0, 5.0, 5.0, 5.0])
     kd: typing.List[float] = dataclasses.field(
         default_factory=lambda: [40.0, 80.0, 40.0, 40.0, 10.0, 10.0, 10.0, 0.2, 0.2, 0.2])
-    #: Differential IK keeps joint speeds within this fraction of their limits (DESIGN §2.6).
+    #: Differential IK keeps joint speeds within this fraction of their limits (the reference's).
     velocity_limit_fraction: float = 0.95
+    #: When a joint lags its command by more than this [rad] (the arm is held back by contact),
+    #: differential IK starts again from the measured configuration. Our choice: twice the
+    #: largest following error of unobstructed reaches (0.05 rad on the default scene).
+    max_following_error: float = 0.1
 
 
 
@@ -280,6 +284,8 @@ def validate_scenario(scenario: Scenario, source: str | Path = "<scenario>") -> 
         fail("robot.kd", "needs as many gains as robot.kp")
     if not 0 < scenario.robot.velocity_limit_fraction <= 1:
         fail("robot.velocity_limit_fraction", "must be in (0, 1]")
+    if not 0 < scenario.robot.max_following_error <= math.pi:
+        fail("robot.max_following_error", "must be in (0, π] rad")
     for key in ("duration", "success_distance", "success_angle"):
         if not getattr(scenario, key) > 0:
             fail(key, "must be positive")

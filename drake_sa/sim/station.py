@@ -33,6 +33,7 @@ from drake_sa.errors import ScenarioError, UnreachableGoal
 from drake_sa.sim.scenario import Scenario
 from drake_sa.common.seeding import random_stream
 from drake_sa.sim.systems.end_effector_pose import EndEffectorPose
+from drake_sa.sim.systems.following_error_guard import FollowingErrorGuard
 from drake_sa.sim.world_camera import add_world_camera, world_camera_intrinsics
 from drake_sa.humans.systems.head_pose_source import HeadPoseSource
 from drake_sa.sim.systems.twist_to_pose_target import TwistToPoseTarget
@@ -243,6 +244,16 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None,
                     diff_ik.GetInputPort("X_AE_desired"))
     builder.Connect(diff_ik.GetOutputPort("joint_positions"),
                     twist_to_pose.GetInputPort("q_commanded"))
+    ik = diff_ik.get_parameters()
+    lower, upper = ik.get_joint_position_limits()
+    guard = builder.AddNamedSystem("following_error_guard", FollowingErrorGuard(
+        scenario.robot.max_following_error, period, lower, upper,
+        held=ik.get_joint_velocity_limits()[1] == 0.0))
+    builder.Connect(diff_ik.GetOutputPort("joint_positions"), guard.GetInputPort("q_commanded"))
+    builder.Connect(plant.get_state_output_port(robot), guard.GetInputPort("robot_state"))
+    builder.Connect(guard.GetOutputPort("restart_state"), diff_ik.GetInputPort("robot_state"))
+    builder.Connect(guard.GetOutputPort("use_robot_state"),
+                    diff_ik.GetInputPort("use_robot_state"))
     interpolator = builder.AddNamedSystem("desired_state", StateInterpolatorWithDiscreteDerivative(
         control_plant.num_positions(), period, suppress_initial_transient=True))
     builder.Connect(diff_ik.GetOutputPort("joint_positions"), interpolator.get_input_port())
@@ -267,6 +278,7 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None,
     builder.ExportOutput(ee_pose.GetOutputPort("pose"), "ee_pose")
     builder.ExportOutput(plant.get_state_output_port(robot), "robot_state")
     builder.ExportOutput(diff_ik.GetOutputPort("joint_positions"), "q_commanded")
+    builder.ExportOutput(guard.GetOutputPort("resets"), "following_error_resets")
     builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
     builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
     diagram = builder.Build()

@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+import collections
+import contextlib
 import csv
 import dataclasses
 import json
+import logging
+import re
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +26,29 @@ from drake_sa.evaluation.metrics import (accuracy_at, active_fraction, at_goal, 
 from drake_sa.sim.scenario import Scenario
 
 _ARM_JOINTS = 7
+_log = logging.getLogger(__name__)
+#: How Drake's DifferentialInverseKinematicsIntegrator reports a change of its status.
+_DIFF_IK_STATUS = re.compile(r'Differential IK started returning status:\s*"([^"]+)"')
+
+
+@contextlib.contextmanager
+def _counting_diff_ik_statuses() -> Iterator[collections.Counter]:
+    """Counts (and keeps off the terminal) Drake's "Differential IK started returning status"
+    warnings while the trial runs: one summary line says what they were."""
+    counts: collections.Counter = collections.Counter()
+
+    def count(record: logging.LogRecord) -> bool:
+        match = _DIFF_IK_STATUS.search(record.getMessage())
+        if match:
+            counts[match.group(1)] += 1
+        return match is None
+
+    drake_log = logging.getLogger("drake")
+    drake_log.addFilter(count)
+    try:
+        yield counts
+    finally:
+        drake_log.removeFilter(count)
 
 
 @dataclasses.dataclass
@@ -71,12 +99,16 @@ def run_trial(scenario: Scenario, condition: str = "teleop", meshcat: Meshcat | 
     if trial.visualizer is not None:
         trial.visualizer.StartRecording()
     wall_start = time.perf_counter()
-    simulator.Initialize()
-    try:
-        simulator.AdvanceTo(scenario.duration)
-    finally:
-        if trial.gaze is not None and trial.gaze.recorder is not None:
-            trial.gaze.recorder.close()
+    with _counting_diff_ik_statuses() as diff_ik_statuses:
+        simulator.Initialize()
+        try:
+            simulator.AdvanceTo(scenario.duration)
+        finally:
+            if trial.gaze is not None and trial.gaze.recorder is not None:
+                trial.gaze.recorder.close()
+    if diff_ik_statuses:
+        _log.info("differential IK could not follow the command at times (%s)",
+                  ", ".join(f"{n}× {status}" for status, n in sorted(diff_ik_statuses.items())))
     wall_time = time.perf_counter() - wall_start
     if trial.visualizer is not None:
         trial.visualizer.StopRecording()
@@ -105,6 +137,11 @@ def run_trial(scenario: Scenario, condition: str = "teleop", meshcat: Meshcat | 
         "wall_time_s": wall_time,
         "diverged": outcome["diverged"],
         "rejected_joystick_samples": int(rejected),
+        # The arm held back (by contact) so far that differential IK restarted from it, and
+        # how often differential IK changed to a failing status.
+        "following_error_resets": int(station.diagram.GetOutputPort(
+            "following_error_resets").Eval(station_context)[0]),
+        "diff_ik_failures": dict(sorted(diff_ik_statuses.items())),
         "active_fraction": active_fraction(user),
         "input_integral": input_integral(user / scaling, period),
         "stabilization_time_s": stabilized,

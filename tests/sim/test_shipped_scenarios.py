@@ -1,0 +1,51 @@
+"""Every scenario drake-sa ships succeeds under shared autonomy, whatever the seed draws.
+
+The dense table once failed (seed 0): the arm, pressed against an object, fell behind its
+command until differential IK's configuration was 2 rad away, and when it slipped free the
+servo flung it sideways at 14 times the joints' speed limits.
+"""
+
+import logging
+
+import pytest
+
+from drake_sa.common.paths import DIAGRAMS_DIR
+from drake_sa.sim.scenario import load_scenario
+from drake_sa.sim.trial import run_trial
+
+SCENARIOS = sorted(p.name for p in DIAGRAMS_DIR.glob("*.yaml"))
+
+
+def test_the_list_is_not_empty():
+    assert {"default.yaml", "dense.yaml"} <= set(SCENARIOS)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_a_shipped_scenario_succeeds_under_shared_autonomy(name, seed, caplog):
+    scenario = load_scenario(DIAGRAMS_DIR / name)
+    scenario.seed = seed
+    scenario.duration = 20.0
+    with caplog.at_level(logging.INFO):
+        m = run_trial(scenario, "shared").metrics
+    assert m["success"] and not m["diverged"], m
+    assert m["completion_time_s"] < 15.0
+    # Drake's repeated differential-IK status lines are summed up in one line, not echoed.
+    assert not [r for r in caplog.records if "Differential IK started returning" in r.message]
+
+
+def test_drakes_diff_ik_status_lines_are_counted_not_printed(caplog):
+    from drake_sa.sim.trial import _counting_diff_ik_statuses
+
+    drake_log = logging.getLogger("drake")
+    with caplog.at_level(logging.WARNING, logger="drake"):
+        with _counting_diff_ik_statuses() as counts:
+            for t in (1.0, 2.0, 3.0):
+                drake_log.warning('Differential IK started returning status:"stuck" at time %s.', t)
+            drake_log.warning('Differential IK started returning status:"no solution" at time 4.')
+            drake_log.warning("something else")
+        drake_log.warning('Differential IK started returning status:"stuck" at time 5.')
+    assert counts == {"stuck": 3, "no solution": 1}
+    # Inside: only the unrelated line got through; outside, the filter is gone.
+    assert [r.getMessage() for r in caplog.records] == [
+        "something else", 'Differential IK started returning status:"stuck" at time 5.']
