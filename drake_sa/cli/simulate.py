@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import logging
 from pathlib import Path
 
 import numpy as np
@@ -54,15 +55,22 @@ def run(args: argparse.Namespace) -> int:
     meshcat = None
     if args.meshcat:
         from pydrake.geometry import StartMeshcat
-        meshcat = StartMeshcat()
+
+        # Drake announces the URL too; one line of ours says it (and what to do with it).
+        quiet = _DropMeshcatAnnouncement()
+        logging.getLogger("drake").addFilter(quiet)
+        try:
+            meshcat = StartMeshcat()
+        finally:
+            logging.getLogger("drake").removeFilter(quiet)
         # From behind the user's left shoulder, looking over the table.
         meshcat.SetCameraPose(np.array([-0.6, 0.9, 0.8]), np.array([0.5, 0.0, 0.1]))
-        print(f"Meshcat: {meshcat.web_url()}", flush=True)
+        print(f"Meshcat: {meshcat.web_url()} (open it in a browser)", flush=True)
     out = args.out or default_out_dir(args.condition)
     out.mkdir(parents=True, exist_ok=True)
     try:
         result = run_trial(scenario, args.condition, meshcat, args.realtime,
-                           video_path=out / "gaze_heatmap.mp4")
+                           video_path=out / "gaze_heatmap.mp4", progress=True)
     except ScenarioError as e:  # found while building: say which file it came from
         raise ScenarioError(f"{args.scenario}: {e}") from None
     write_outputs(result, out, meshcat)
@@ -70,6 +78,12 @@ def run(args: argparse.Namespace) -> int:
     outcome = (f"reached the {m['goal']} in {m['completion_time_s']:.2f} s" if m["success"]
                else f"did not reach the {m['goal']} within {scenario.duration:g} s")
     print(f"{m['condition']} (seed {m['seed']}): {outcome}; simulated {m['sim_time_s']:.2f} s "
-          f"in {m['wall_time_s']:.2f} s of wall time")
+          f"in {m['wall_time_s']:.2f} s of wall time "
+          f"({m['sim_time_s'] / max(m['wall_time_s'], 1e-9):.2f}x real time)")
     print(f"Results in {out}/: " + ", ".join(sorted(p.name for p in out.iterdir())))
     return 0
+
+
+class _DropMeshcatAnnouncement(logging.Filter):
+    def filter(self, record: logging.LogRecord) -> bool:
+        return "Meshcat listening for connections" not in record.getMessage()

@@ -311,10 +311,15 @@ def _draw_reachable_layout(plant: MultibodyPlant, scene_graph: SceneGraph, scena
     for attempt in range(MAX_LAYOUT_ATTEMPTS):
         try:
             _randomize_layout(plant, scene_graph, scenario, instances, attempt)
-            return make_goals(plant.CreateDefaultContext())
+            goals = make_goals(plant.CreateDefaultContext())
         except (CrowdedLayout, UnreachableGoal) as e:
-            _log.info("layout %d of seed %d: %s; drawing another", attempt,
-                      layout_seed(scenario), e)
+            _log.debug("layout %d of seed %d: %s; drawing another", attempt,
+                       layout_seed(scenario), e)
+            continue
+        if attempt:
+            _log.info("layout of seed %d: draw %d fits (the earlier ones were crowded or out of "
+                      "reach)", layout_seed(scenario), attempt + 1)
+        return goals
     raise ScenarioError(f"layout: no layout that fits and is reachable in {MAX_LAYOUT_ATTEMPTS} "
                         "draws for this seed; enlarge or move layout.region_min/max, or lower "
                         "layout.min_gap")
@@ -323,7 +328,7 @@ def _draw_reachable_layout(plant: MultibodyPlant, scene_graph: SceneGraph, scena
 def _make_goals(plant: MultibodyPlant, scene_graph: SceneGraph, context: Context, *,
                 scenario: Scenario, instances: list[ModelInstanceIndex],
                 control_plant: MultibodyPlant, q0: np.ndarray) -> list[Goal]:
-    goals = []
+    goals, kept = [], []
     for config, instance in zip(scenario.goals, instances):
         geometry = object_geometry(plant, scene_graph, instance, context)
         p_WT, R_WT = grasp_targets(geometry, config.grasp, config.num_side_grasps)
@@ -334,8 +339,8 @@ def _make_goals(plant: MultibodyPlant, scene_graph: SceneGraph, context: Context
         if not np.any(keep):
             raise UnreachableGoal(f"goal '{config.object}': none of its {len(p_WT)} grasp targets "
                                 "(with its pre-grasp) is reachable by the arm; move the object")
-        if not np.all(keep):
-            _log.warning("goal '%s': dropped %d of %d grasp targets the arm cannot reach",
-                         config.object, int(np.sum(~keep)), len(keep))
         goals.append(Goal(config.object, geometry, p_WT[keep], R_WT[keep]))
+        kept.append(f"{config.object} {int(np.sum(keep))}/{len(keep)}")
+    # Grasps out of the arm's reach are normal (the far side of an object); one line says so.
+    _log.info("grasp targets within reach: %s", ", ".join(kept))
     return goals

@@ -18,6 +18,7 @@ from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Context, EventStatus
 
+from drake_sa.common.progress import ProgressLine
 from drake_sa.sim.diagram import TrialDiagram, build_diagram
 from drake_sa.humans.eye_params import GazeLabel, TARGETS
 from drake_sa.humans.joystick import joystick_scaling
@@ -59,8 +60,13 @@ class TrialResult:
 
 
 def run_trial(scenario: Scenario, condition: str = "teleop", meshcat: Meshcat | None = None,
-              realtime_rate: float = 0.0, video_path: Path | None = None) -> TrialResult:
-    """Simulates one trial until success or the time limit and returns its metrics and trace."""
+              realtime_rate: float = 0.0, video_path: Path | None = None,
+              progress: bool = False) -> TrialResult:
+    """Simulates one trial until success or the time limit and returns its metrics and trace.
+
+    ``progress`` reports simulated time, the real-time factor and an ETA on standard error
+    once the run has taken two seconds (short runs print nothing).
+    """
     trial = build_diagram(scenario, condition, meshcat, video_path)
     station = trial.station
     simulator = Simulator(trial.diagram)
@@ -80,8 +86,14 @@ def run_trial(scenario: Scenario, condition: str = "teleop", meshcat: Meshcat | 
         def current_goal() -> int:
             return trial.true_goal
     outcome = {"success_time": None, "diverged": False}
+    line = ProgressLine(
+        "trial", scenario.duration, delay=2.0,
+        describe=lambda t, wall: f"{t:.1f}/{scenario.duration:g} s simulated, "
+                                 f"{t / max(wall, 1e-9):.2f}x real time") if progress else None
 
     def monitor(root_context: Context) -> EventStatus:
+        if line is not None:
+            line.update(root_context.get_time())
         # Every body, not only the arm: an object knocked into a spin can blow up alone.
         if not np.all(np.isfinite(station.plant.GetPositionsAndVelocities(plant_context))):
             outcome["diverged"] = True
@@ -104,6 +116,8 @@ def run_trial(scenario: Scenario, condition: str = "teleop", meshcat: Meshcat | 
         try:
             simulator.AdvanceTo(scenario.duration)
         finally:
+            if line is not None:
+                line.close()
             if trial.gaze is not None and trial.gaze.recorder is not None:
                 trial.gaze.recorder.close()
     if diff_ik_statuses:

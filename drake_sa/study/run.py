@@ -17,6 +17,7 @@ import time
 import typing
 from pathlib import Path
 
+from drake_sa.common.progress import ProgressLine
 from drake_sa.evaluation.statistics import normalized_curve
 from drake_sa.sim.conditions import REFERENCE_CONDITION
 from drake_sa.sim.scenario import Scenario, load_scenario
@@ -89,35 +90,19 @@ def run_study_trial(config: StudyConfig, spec: TrialSpec) -> dict:
 
 
 class Progress:
-    """A one-line progress bar with the trial count and an ETA (plain lines when not a TTY)."""
+    """The study's progress line: the trial count, elapsed time and an ETA."""
 
     def __init__(self, total: int, stream: typing.TextIO | None = None, width: int = 30):
-        self.total, self.width = total, width
-        self.stream = sys.stderr if stream is None else stream
-        self.start = time.perf_counter()
         self.done = 0
-        self._last_decile = -1
-        self._tty = self.stream.isatty()
+        self._line = ProgressLine("study", total, stream, width=width, min_interval=0.0,
+                                  describe=lambda done, _: f"{int(done)}/{total} trials")
 
     def advance(self) -> None:
         self.done += 1
-        elapsed = time.perf_counter() - self.start
-        eta = elapsed / self.done * (self.total - self.done)
-        filled = round(self.width * self.done / self.total)
-        line = (f"study [{'#' * filled}{'.' * (self.width - filled)}] {self.done}/{self.total} "
-                f"trials, {_clock(elapsed)} elapsed, ETA {_clock(eta)}")
-        if self._tty:
-            end = "\n" if self.done == self.total else ""
-            print(f"\r{line}", end=end, file=self.stream, flush=True)
-        elif (decile := 10 * self.done // self.total) != self._last_decile:
-            self._last_decile = decile
-            print(line, file=self.stream, flush=True)
+        self._line.update(self.done)
 
-
-def _clock(seconds: float) -> str:
-    minutes, s = divmod(int(round(seconds)), 60)
-    hours, m = divmod(minutes, 60)
-    return f"{hours}:{m:02d}:{s:02d}" if hours else f"{m:02d}:{s:02d}"
+    def close(self) -> None:
+        self._line.close()
 
 
 def run_trials(config: StudyConfig, specs: list[TrialSpec], jobs: int = 1,
