@@ -94,8 +94,15 @@ def run(args: argparse.Namespace) -> int:
               file=sys.stderr)
         return 2
     out = args.out or default_out_dir("study")
-    summary = run_study(config, out, args.jobs, args.backend, args.ray_address, args.progress,
-                        args.resume)
+    try:
+        summary = run_study(config, out, args.jobs, args.backend, args.ray_address,
+                            args.progress, args.resume)
+    except KeyboardInterrupt:
+        journal = out / "trials.jsonl"
+        kept = sum(1 for line in journal.open() if line.endswith("\n")) if journal.exists() else 0
+        print(f"\ndrake-sa study: interrupted; {kept} finished trial(s) are kept in {journal} "
+              f"(run the same command with --resume --out {out} to finish)", file=sys.stderr)
+        return 130
     print((out / "summary.md").read_text())
     print(f"Results in {out}/: " + ", ".join(sorted(p.name for p in out.iterdir())))
     return 1 if summary["study"]["errors"] else 0

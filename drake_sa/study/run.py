@@ -12,6 +12,7 @@ import logging
 import multiprocessing
 import os
 import platform
+import signal
 import sys
 import time
 import typing
@@ -133,12 +134,28 @@ def run_trials(config: StudyConfig, specs: list[TrialSpec], jobs: int = 1,
             finished(i, run_study_trial(config, spec))
     else:
         context = multiprocessing.get_context("spawn")  # Drake is not fork-safe once initialised
-        with concurrent.futures.ProcessPoolExecutor(jobs, mp_context=context) as pool:
+        # Ctrl-C is the parent's to handle: workers ignore it, and the parent cancels the rest.
+        pool = concurrent.futures.ProcessPoolExecutor(jobs, mp_context=context,
+                                                      initializer=_ignore_interrupts)
+        try:
             futures = {pool.submit(run_study_trial, config, spec): i
                        for i, spec in enumerate(specs)}
             for future in concurrent.futures.as_completed(futures):
                 finished(futures[future], future.result())
+        except BaseException:
+            # A trial in flight would run to its end otherwise; the executor has no public way
+            # to stop its workers before Python 3.14's terminate_workers().
+            workers = list((getattr(pool, "_processes", None) or {}).values())
+            pool.shutdown(wait=False, cancel_futures=True)
+            for worker in workers:
+                worker.terminate()
+            raise
+        pool.shutdown()
     return results
+
+
+def _ignore_interrupts() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _run_on_ray(config: StudyConfig, specs: list[TrialSpec], jobs: int,

@@ -365,3 +365,28 @@ def test_the_command_runs_a_study_and_prints_its_summary(tmp_path, capsys):
                  "--resume"]) == 0
     assert (out / "summary.json").read_bytes() == before
     assert main(["study", "--resume"]) == 2  # --resume without --out
+
+
+def test_ctrl_c_stops_a_study_with_one_line_and_keeps_what_finished(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "study"
+    process = subprocess.Popen(
+        [sys.executable, "-m", "drake_sa.cli", "study", "--users", "3", "--scenes", "1",
+         "--conditions", "teleop,shared", "--duration", "5", "--jobs", "2", "--no-progress",
+         "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    journal = out / "trials.jsonl"
+    deadline = time.monotonic() + 240
+    while time.monotonic() < deadline and not (journal.exists() and journal.read_text()):
+        time.sleep(0.2)
+    process.send_signal(signal.SIGINT)
+    _, err = process.communicate(timeout=60)
+    assert process.returncode == 130, err
+    assert "Traceback" not in err
+    kept = len(journal.read_text().splitlines())
+    assert 1 <= kept < 6
+    assert f"interrupted; {kept} finished trial(s) are kept in {journal}" in err
+    assert err.count("interrupted") == 1
