@@ -21,7 +21,7 @@ class AssistancePolicy(Mode):
     #: Full autonomy toward the true goal.
     ORACLE = "oracle"
 
-#: Predict-then-act assists only once the top goal leads the second by this much (DESIGN §2.5).
+#: Predict-then-act assists only once the top goal leads the second by this much (Fagg et al. 2004; the reference's "blend").
 PREDICT_THEN_ACT_MARGIN = 0.4
 
 

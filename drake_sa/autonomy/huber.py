@@ -1,7 +1,7 @@
 """Huber cost-to-go, one-step cost, Q-values and assistance actions for shared autonomy.
 
 Pure numpy, no Drake types. This is the per-target model of Javdani et al. (2015) as used by their
-reference code ("ada_assistance_policy", ``HuberAssistancePolicy``); see DESIGN.md §2.1 and §2.5.
+reference code ("ada_assistance_policy", ``HuberAssistancePolicy``); README "The model" lists its constants.
 
 Conventions (shared by every caller):
 
@@ -26,7 +26,7 @@ from drake_sa.common.rotations import apply_twist, axis_angle
 
 @dataclass(frozen=True)
 class HuberParams:
-    """Constants of the Huber cost (DESIGN.md §2.1); the defaults are the reference's.
+    """Constants of the Huber cost; the defaults are the reference's.
 
     Translation value V_t(d) = c/(2 delta) d^2 + k d for d <= delta, else (c + k) d - c delta / 2.
     Rotation value   V_r(theta) has the same form with (c_r, delta_r, k_r) and weight w_r.

@@ -36,7 +36,7 @@ _log = logging.getLogger(__name__)
 
 DEFAULT_LEADS = (0.0, 0.25, 0.5, 1.0, 2.0)
 
-#: Pupil Core's default 1280×720 world camera (DESIGN §5 / gaze_likelihood): fx ≈ 829, fy ≈ 800.
+#: Pupil Core's default 1280×720 world camera (Pupil Labs' calibration): fx ≈ 829, fy ≈ 800.
 PUPIL_WORLD_K = np.array([[829.0, 0.0, 640.0], [0.0, 800.0, 360.0], [0.0, 0.0, 1.0]])
 
 #: Default σ per unit (ours): 2.5° of visual angle (DEFAULT_SIGMA_DEG) in each unit — in pixels of

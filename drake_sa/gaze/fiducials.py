@@ -2,7 +2,7 @@
 
 The tabletop (``models/scene``) carries AprilTag tag36h11 markers: the table markers (which do
 not move) localise the user's head-mounted world camera, and one marker on the top of each object
-gives that object's centre in the image (the ``o_i`` of the gaze likelihood, DESIGN.md §2.3).
+gives that object's centre in the image (the ``o_i`` of the gaze likelihood).
 With the camera localised, the 2D gaze point becomes a ray in the world and, where the ray meets
 the table top, a 3D fixation point.
 

@@ -1,7 +1,7 @@
 """Smoothing per-frame gaze distributions over time into p(g | η0→t): a Kalman and an HMM filter.
 
 Single frames vary wildly (people glance at obstacles, the gripper, other objects), so the paper
-smooths them "with a smoothing function like a Kalman filter" (DESIGN.md §2.3). Two filters:
+smooths them "with a smoothing function like a Kalman filter" (Admoni & Srinivasa 2016). Two filters:
 
 - :class:`KalmanGoalFilter`: the paper's suggestion, one scalar random-walk Kalman filter per goal
   on the per-frame probabilities.

@@ -1,6 +1,6 @@
 """Per-frame fixation-to-goal likelihood from gaze: p(g_i | I_t) ∝ exp(−dist(o_i, z)/σ).
 
-The paper's model (DESIGN.md §2.3): in one world-camera frame I_t with gaze point z, the probability
+The paper's model (Admoni & Srinivasa 2016): in one world-camera frame I_t with gaze point z, the probability
 that object o_i is the goal falls off exponentially with the Euclidean image distance from the
 object's centre to the gaze point. The paper writes exp(−dist) without a scale; σ (pixels) makes it
 unit-free. Everything here is pure numpy and vectorised over the G goals.
@@ -141,7 +141,7 @@ def frame_distribution(z: np.ndarray, centres: np.ndarray, sigma_px: float,
 def gripper_gaze_weight(z: np.ndarray, gripper_px: np.ndarray, radius_px: float) -> float:
     """Probability that a gaze point is on the gripper: exp(−½·(d/r)²), d its image distance.
 
-    Most fixations in shared manipulation are on the end effector (DESIGN §2.3) and say nothing
+    Most fixations in shared manipulation are on the end effector (Aronson et al., IROS 2021) and say nothing
     about the goal; this weight tempers such frames toward uniform (``robot_weight`` of
     :func:`gaze_log_likelihood`). A gaze or gripper position that is not finite gives 0.
     """

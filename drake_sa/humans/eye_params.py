@@ -41,7 +41,7 @@ class GazeUserParams:
     """Every number of the simulated eyes and head; all can be swept by a study.
 
     Sources: "HARMONIC" = Aronson et al., IROS 2021, real gaze during shared manipulation with a
-    JACO-like arm (via DESIGN §2.3). "ours" = our choice, where no number was given.
+    JACO-like arm. "ours" = our choice, where no number was given.
     """
 
     # --- where fixations go (shares of all fixations, sum 1) ---
@@ -79,7 +79,7 @@ class GazeUserParams:
     robot_fixation_spread_m: float = 0.02
 
     # --- eye-hand coordination (0 disables) ---
-    #: Glance at the goal before the first joystick input [s] (DESIGN §2.3 "glance at the goal
+    #: Glance at the goal before the first joystick input [s] (Land & Hayhoe: people "glance at the goal
     #: before starting a translation"; the duration ~0.5 s is ours).
     initial_glance_s: float = 0.5
     #: People fixate a target ~600 ms before the hand grasps it (Land & Hayhoe 2001; Hayhoe &
@@ -102,11 +102,11 @@ class GazeUserParams:
     blink_rate_per_min: float = 10.0
     #: Blink duration, uniform in [min, max] [s] (~0.1–0.3 s); confidence is 0 during a blink.
     #: (Pupil's blink detector reports longer ones: the 3 blinks of the export sample beside
-    #: DESIGN.md last 0.38–0.45 s, its onset and offset ramps included.)
+    #: Pupil Labs' export sample last 0.38–0.45 s, its onset and offset ramps included.)
     blink_min_s: float = 0.1
     blink_max_s: float = 0.3
     #: Ours: share of the other samples whose confidence is drawn uniform below the threshold.
-    #: (The 7 s export sample beside DESIGN.md has 12% of its non-blink samples below 0.6, most
+    #: (Pupil Labs' public 7 s Pupil Core export sample has 12% of its non-blink samples below 0.6, most
     #: next to blinks; 5% is a clean recording.)
     low_confidence_share: float = 0.05
     #: Pupil's exports usually drop confidence < 0.6.

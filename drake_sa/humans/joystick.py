@@ -1,7 +1,7 @@
 """Joystick deflections and the twists they command (pure numpy).
 
 A deflection is a (6,) array in [-1, 1] ordered as a Drake twist, [ωx, ωy, ωz, vx, vy, vz]:
-full deflection on an axis commands the reference's joystick scaling on it (DESIGN §2.6).
+full deflection on an axis commands the reference's joystick scaling on it (the reference's).
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """Decision rules of the simulated joystick user (pure numpy).
 
 The user knows their goal and steers toward its best grasp target, the one with the smallest
-Huber cost-to-go from where the hand is (the reference's choice, DESIGN §3).
+Huber cost-to-go from where the hand is (the reference's choice).
 
 Two users are built from these rules (see
 :class:`drake_sa.humans.systems.joystick_user_model.JoystickUserModel`):
@@ -64,7 +64,7 @@ TRANSLATION_AXES = (3, 4, 5)
 #: Axis groups that saturate separately on a full (non-modal) 6-axis input.
 FULL_GROUPS = (ROTATION_AXES, TRANSLATION_AXES)
 
-#: The Kinova 2-axis joystick's modes (DESIGN §2.6) as twist indices: (x, y), (z, yaw),
+#: The Kinova 2-axis joystick's modes as twist indices: (x, y), (z, yaw),
 #: (pitch, roll); roll, pitch and yaw are about the world x, y and z axes.
 MODE_AXES = ((3, 4), (5, 2), (1, 0))
 MODE_NAMES = ("x-y", "z-yaw", "pitch-roll")

@@ -1,6 +1,6 @@
 """The gaze half of the diagram: eyes → world camera → fiducials → fixation likelihood.
 
-Wires the paper's pipeline (DESIGN §2.3) between a built station (with its head and, in
+Wires the paper's pipeline between a built station (with its head and, in
 ``detected`` mode, its world camera) and the goal belief estimator, from the scenario's
 ``gaze`` settings. The systems are drake_sa.systems' own; this module only connects them.
 """

@@ -80,7 +80,7 @@ class RobotConfig:
 
 @dataclasses.dataclass
 class UserConfig:
-    """The person at the joystick (DESIGN §3).
+    """The person at the joystick.
 
     ``scripted`` uses only ``goal``, the gains and the change of mind; the other fields describe
     the ``noisy`` user (see :mod:`drake_sa.humans.joystick_user`). Where a default is our choice rather than
@@ -100,7 +100,7 @@ class UserConfig:
     #: a mean cosine of 0.90 to the straight line (about 23° mean error). Our choice.
     rationality: float = 10.0
     #: Largest deflection the user pushes, as a fraction of full scale (0, 1]. 1 = saturating at
-    #: the joystick scaling, as DESIGN §3 and the reference's scripted user do.
+    #: the joystick scaling, as the reference's scripted user does.
     speed: float = 1.0
     #: Standard deviation of Gaussian noise added to each deflected axis every decision (fraction
     #: of full scale). Our choice: 5% of full scale.
@@ -135,7 +135,7 @@ class ControllerConfig:
 
     #: Period of the joystick, the assistance and the differential IK [s] (the reference: 40 Hz).
     control_period: float = 0.025
-    #: Joystick scaling: full deflection commands this speed per axis (DESIGN §2.6).
+    #: Joystick scaling: full deflection commands this speed per axis (the reference's).
     max_linear_speed: float = 0.2
     max_angular_speed: float = 0.4
     #: None: the reference's u + Σ b·a. A number α: the blend (1 − α)·u + α·Σ b·a.
@@ -149,7 +149,7 @@ class ControllerConfig:
 
 @dataclasses.dataclass
 class BeliefConfig:
-    """The goal predictor (DESIGN §2.2)."""
+    """The goal predictor (MaxEnt inverse optimal control; README "The model")."""
 
     #: Rationality of the MaxEnt-IOC user model, per look-ahead of evidence. The reference has
     #: β = 1 but applies a full 0.1 s look-ahead of evidence at every 40 Hz tick; our update is
@@ -169,7 +169,7 @@ class BeliefConfig:
 
 @dataclasses.dataclass
 class GazeConfig:
-    """The eye tracker, the fixation-to-goal likelihood and its fusion (DESIGN §2.3–2.4)."""
+    """The eye tracker, the fixation-to-goal likelihood and its fusion (README "The model")."""
 
     #: "simulated": the simulated user's eyes on a simulated head; "recording": a Pupil Core
     #: recording (``recording``: its folder with world.mp4, world_timestamps.npy and

@@ -1,4 +1,4 @@
-"""Readers for Pupil Core recordings and Pupil Player exports (DESIGN.md §5).
+"""Readers for Pupil Core recordings and Pupil Player exports (Pupil Labs' documented formats).
 
 Each reader returns a small frozen dataclass of numpy arrays. A malformed file raises
 :class:`DataFileError`, whose message names the file, the line and the column

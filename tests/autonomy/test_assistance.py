@@ -1,4 +1,4 @@
-"""The goal belief estimator and the assistance controller, as Drake systems (issue: prediction)."""
+"""The goal belief estimator and the assistance controller, as Drake systems."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""Trial metrics of DESIGN.md §7 on hand-made traces."""
+"""Trial metrics (README "The model") on hand-made traces."""
 
 import numpy as np
 import pytest

@@ -32,7 +32,7 @@ from drake_sa.study.plan import sample_user_config
 
 SCALING = joystick_scaling(0.2, 0.4)
 PERIOD = 0.025
-#: Slope of the Huber translation value beyond δ (c + k, DESIGN §2.1) [1/m].
+#: Slope of the Huber translation value beyond δ (c + k) [1/m].
 FAR_SLOPE = 2.25 + 0.2
 
 

@@ -1,4 +1,4 @@
-"""Tests of our JACO2 j2s7s300 model against the facts of DESIGN.md section 4."""
+"""Tests of our JACO2 j2s7s300 model against Kinova's published kinematics and limits."""
 
 from __future__ import annotations
 

@@ -20,7 +20,7 @@ from drake_sa.humans.systems.joystick_user_model import JoystickUserModel
 from drake_sa.sim.systems.twist_to_pose_target import TwistToPoseTarget
 
 EE_FRAME = "j2s7s300_end_effector"
-#: DESIGN.md §4's check configuration and its end-effector position in the base (= world) frame.
+#: Kinova's DH check configuration and its end-effector position in the base (= world) frame.
 Q_CHECK = np.array([1.80, 3.44, 3.14, 0.76, 4.63, 4.49, 5.03, 0.0, 0.0, 0.0])
 P_CHECK = np.array([0.2148, -0.2670, 0.5047])
 
@@ -132,7 +132,7 @@ def test_twist_to_pose_zero_twist_holds_the_commanded_pose(station, twist_to_pos
     dut, context = twist_to_pose
     X = desired(dut, context, np.zeros(6))
     X_AE = X_AE_at(station, Q_CHECK)
-    # DESIGN §4: at Q_CHECK the end effector is at (0.2148, -0.2670, 0.5047) m (0.1 mm rounding).
+    # Kinova's DH check: at Q_CHECK the end effector is at (0.2148, -0.2670, 0.5047) m (0.1 mm rounding).
     np.testing.assert_allclose(X_AE.translation(), P_CHECK, atol=1e-4)
     np.testing.assert_allclose(X.GetAsMatrix4(), X_AE.GetAsMatrix4(), atol=1e-14)
 

@@ -9,7 +9,7 @@ from drake_sa.sim.scenario import load_scenario
 from drake_sa.sim.trial import run_trial
 
 ARM_JOINTS = 7
-# Kinova's limits of the three bounded joints (DESIGN §4), in radians.
+# Kinova's limits of the three bounded joints, in degrees.
 BOUNDED = {1: (47.0, 313.0), 3: (30.0, 330.0), 5: (65.0, 295.0)}
 
 

@@ -20,7 +20,7 @@ from drake_sa.humans.head_motion import head_pose
 _log = logging.getLogger(__name__)
 
 #: Where the fallback robot points lead: the JACO's shoulder (joint 2) above a base at the world
-#: origin, D1 = 0.2755 m (DESIGN §4).
+#: origin, D1 = 0.2755 m (Kinova's DH table).
 DEFAULT_SHOULDER_W = (0.0, 0.0, 0.2755)
 #: The fallback robot points: these fractions of the way from the hand to the shoulder.
 _FALLBACK_FRACTIONS = np.array([1.0 / 3.0, 2.0 / 3.0])
