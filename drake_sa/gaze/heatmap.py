@@ -29,6 +29,8 @@ GAZE_COLOR = (40, 255, 40)
 LOW_CONFIDENCE_COLOR = (160, 160, 160)
 OUTLINE_COLOR = (0, 0, 0)
 LABEL_COLOR = (255, 255, 255)
+#: The ring around the user's true goal.
+GOAL_COLOR = (255, 220, 0)
 #: The largest grid step (pixels) the field is computed on before it is resized.
 _MAX_DOWNSAMPLE = 8
 
@@ -182,10 +184,11 @@ def draw_gaze(frame: np.ndarray, gaze_xy: np.ndarray, confidence: float,
 
 def draw_labels(frame: np.ndarray, centres: np.ndarray, visible: np.ndarray,
                 probabilities: np.ndarray, names: Sequence[str] | None = None,
-                font_scale: float = 0.45) -> np.ndarray:
+                font_scale: float = 0.45, true_goal: int | None = None) -> np.ndarray:
     """Writes "name 0.62" beside each visible object's centre on ``frame`` (RGB) in place.
 
     A small dot marks the centre; the text (white on a black outline) sits above-right of it.
+    The user's true goal (index ``true_goal``) gets a yellow ring and "(goal)" after its name.
     Objects that are not visible or have no finite centre get nothing; a NaN probability is
     written as "nan". ``names`` default to the indices.
     """
@@ -200,21 +203,67 @@ def draw_labels(frame: np.ndarray, centres: np.ndarray, visible: np.ndarray,
         cv2.circle(frame, (x, y), 3, OUTLINE_COLOR, -1, cv2.LINE_AA)
         cv2.circle(frame, (x, y), 2, LABEL_COLOR, -1, cv2.LINE_AA)
         text = f"{names[i]} {p[i]:.2f}"
+        if i == true_goal:
+            for colour, thickness in ((OUTLINE_COLOR, 4), (GOAL_COLOR, 2)):
+                cv2.circle(frame, (x, y), 18, colour, thickness, cv2.LINE_AA)
+            text = f"{names[i]} (goal) {p[i]:.2f}"
         for colour, thickness in ((OUTLINE_COLOR, 3), (LABEL_COLOR, 1)):
             cv2.putText(frame, text, (x + 6, y - 6), cv2.FONT_HERSHEY_SIMPLEX, font_scale,
                         colour, thickness, cv2.LINE_AA)
     return frame
 
 
+def draw_colour_scale(frame: np.ndarray, title: str, colormap: int = cv2.COLORMAP_JET,
+                      alpha: float = 0.5) -> np.ndarray:
+    """The heat map's key on ``frame`` (RGB) in place: a vertical bar at the right edge from 0
+    (bottom) to 1 (top), in the colours the overlay blends at ``alpha`` over mid grey, with
+    the ticks 0, 0.5, 1 and ``title`` (what the colours are a probability of) above it."""
+    h, w = frame.shape[:2]
+    scale = max(min(h, w) / 480.0, 0.5)
+    bar_h, bar_w = int(0.45 * h), max(int(14 * scale), 6)
+    x1, y0 = w - int(48 * scale), int(0.2 * h)
+    x0, y1 = x1 - bar_w, y0 + bar_h
+    levels = np.linspace(1.0, 0.0, bar_h, dtype=np.float32)[:, None]
+    colours = cv2.applyColorMap(cv2.convertScaleAbs(np.repeat(levels, bar_w, axis=1),
+                                                    alpha=255.0), colormap)[:, :, ::-1]
+    grey = np.full_like(colours, 128)
+    frame[y0:y1, x0:x1] = (alpha * colours + (1.0 - alpha) * grey).astype(np.uint8)
+    cv2.rectangle(frame, (x0 - 1, y0 - 1), (x1, y1), OUTLINE_COLOR, 1)
+    font = 0.4 * scale
+    for value, y in ((1.0, y0), (0.5, (y0 + y1) // 2), (0.0, y1)):
+        _outlined_text(frame, f"{value:g}", (x1 + 4, y + 4), font)
+    (tw, _), _ = cv2.getTextSize(title, cv2.FONT_HERSHEY_SIMPLEX, font, 1)
+    _outlined_text(frame, title, (min(x0, w - tw - 4), y0 - int(10 * scale)), font)
+    return frame
+
+
+def draw_caption(frame: np.ndarray, text: str, font_scale: float | None = None) -> np.ndarray:
+    """``text`` in the top-left corner of ``frame`` (RGB), white on a black outline, in place."""
+    scale = font_scale or 0.55 * max(min(frame.shape[:2]) / 480.0, 0.5)
+    (_, th), _ = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)
+    _outlined_text(frame, text, (8, 8 + th), scale)
+    return frame
+
+
+def _outlined_text(frame: np.ndarray, text: str, origin: tuple[int, int], scale: float) -> None:
+    for colour, thickness in ((OUTLINE_COLOR, 3), (LABEL_COLOR, 1)):
+        cv2.putText(frame, text, origin, cv2.FONT_HERSHEY_SIMPLEX, scale, colour, thickness,
+                    cv2.LINE_AA)
+
+
 def render_gaze_overlay(rgb: np.ndarray, gaze_point: np.ndarray, centres: np.ndarray,
                         visible: np.ndarray, probabilities: np.ndarray, sigma_px: float,
                         names: Sequence[str] | None = None, alpha: float = 0.5,
                         min_confidence: float = DEFAULT_MIN_CONFIDENCE,
-                        labels: bool = True) -> np.ndarray:
+                        labels: bool = True, true_goal: int | None = None,
+                        caption: str | None = None, scale_title: str | None = None
+                        ) -> np.ndarray:
     """One annotated frame (H, W, 3) uint8 RGB: heat map, then the gaze marker, then labels.
 
     The labels go last, on top: the gaze usually rests on the object whose label it would
-    otherwise cover, and the outlined text stays readable over the crosshair.
+    otherwise cover, and the outlined text stays readable over the crosshair. ``caption``
+    (e.g. the time and which belief is shown) goes top left, and ``scale_title`` names the
+    colour scale drawn at the right edge (no scale when None).
 
     ``gaze_point`` is the port's [x_px, y_px, confidence, t]; the rest as in
     :func:`goal_probability_heatmap` and :func:`draw_labels`.
@@ -225,5 +274,9 @@ def render_gaze_overlay(rgb: np.ndarray, gaze_point: np.ndarray, centres: np.nda
     gaze = np.asarray(gaze_point, dtype=float).reshape(-1)
     draw_gaze(frame, gaze[:2], gaze[2], min_confidence)
     if labels:
-        draw_labels(frame, centres, visible, probabilities, names)
+        draw_labels(frame, centres, visible, probabilities, names, true_goal=true_goal)
+    if scale_title is not None:
+        draw_colour_scale(frame, scale_title, alpha=alpha)
+    if caption is not None:
+        draw_caption(frame, caption)
     return frame

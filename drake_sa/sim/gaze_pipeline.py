@@ -166,7 +166,8 @@ def add_gaze_pipeline(builder: DiagramBuilder, scenario: Scenario, station: Stat
         recorder = builder.AddNamedSystem("heatmap_video", GazeHeatmapRecorder(
             video_path, 1.0 / period, source.width, source.height, names, sigma_px,
             # Half a frame late, so each frame shows the camera sample of its own instant.
-            offset=0.5 * period))
+            offset=0.5 * period, true_goal=true_goal,
+            belief_name=f"gaze belief p(goal | gaze), {gaze.filter}"))
         builder.Connect(source.image, recorder.GetInputPort("image"))
         builder.Connect(source.gaze_point, recorder.GetInputPort("gaze_point"))
         for port in ("object_centres", "object_visible"):

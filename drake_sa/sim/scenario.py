@@ -202,7 +202,7 @@ class GazeConfig:
     joystick_weight: float = 1.0
     gaze_weight: float = 1.0
     #: With "detected": write the paper's Figure 2 (world image with the gaze goal probability
-    #: as a heat map) as gaze_heatmap.mp4 in the trial's folder.
+    #: as a heat map) as gaze_heatmap.mp4 (H.264) or .webm (VP9) in the trial's folder.
     video: bool = True
     #: Overrides of the simulated eyes' parameters (drake_sa.humans.eye_params.GazeUserParams), e.g.
     #: {goal_fixation_share: 0.3}.

@@ -57,6 +57,8 @@ class TrialResult:
     metrics: dict
     trace_header: list[str]
     trace: np.ndarray
+    #: The heat-map video written (its suffix may differ from the one asked for), or None.
+    video: Path | None = None
 
 
 def run_trial(scenario: Scenario, condition: str = "teleop", meshcat: Meshcat | None = None,
@@ -167,7 +169,9 @@ def run_trial(scenario: Scenario, condition: str = "teleop", meshcat: Meshcat | 
     if trial.gaze is not None:
         metrics.update(_gaze_metrics(trial, context, logs))
     header, trace = _trace(logs, [g.name for g in station.goals])
-    return TrialResult(metrics, header, trace)
+    recorder = trial.gaze.recorder if trial.gaze is not None else None
+    video = recorder.path if recorder is not None and recorder.frames_written else None
+    return TrialResult(metrics, header, trace, video)
 
 
 def _gaze_metrics(trial: TrialDiagram, context: Context, logs: dict) -> dict:

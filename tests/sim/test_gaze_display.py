@@ -224,7 +224,8 @@ def test_recorder_writes_one_frame_per_period(tmp_path):
     # handles the t = 0 event and AdvanceTo(1.0) ends with the one at exactly t = 1.
     assert dut.frames_written == 31
     np.testing.assert_allclose(dut.frame_times, np.arange(31) / FPS, atol=1e-12)
-    frames, reported = _read_video(path)
+    assert dut.path.suffix in (".mp4", ".webm")  # H.264, or the VP9 fallback
+    frames, reported = _read_video(dut.path)
     assert len(frames) == reported == 31
     assert all(f.shape == (H, W, 3) for f in frames)
 
@@ -261,7 +262,7 @@ def test_recorder_with_half_period_offset_writes_30_frames(tmp_path):
     simulator.AdvanceTo(1.0)
     dut.close()
     np.testing.assert_allclose(dut.frame_times, (np.arange(30) + 0.5) / FPS, atol=1e-12)
-    assert len(_read_video(tmp_path / "offset.mp4")[0]) == 30
+    assert len(_read_video(dut.path)[0]) == 30
 
 
 def test_recorder_refuses_to_go_back_in_time(tmp_path):
@@ -282,7 +283,7 @@ def test_recorder_close_without_frames_and_bad_input(tmp_path):
     dut = GazeHeatmapRecorder(tmp_path / "never.mp4", FPS, W, H, ["a"], 10.0)
     dut.close()
     dut.close()
-    assert not (tmp_path / "never.mp4").exists()
+    assert list(tmp_path.iterdir()) == []
     with pytest.raises(ValueError):
         GazeHeatmapRecorder(tmp_path / "x.mkv", FPS, W, H, ["a"], 10.0)
 
@@ -402,3 +403,41 @@ def test_display_animates_in_a_recording(meshcat):
     np.testing.assert_allclose(bowl, [tint_opacity(t / 0.2) for t in np.arange(0, 0.21, 0.05)])
     assert {v for _, v in tracks["/drake/gaze/ray"][".visible"]} == {True}
     assert ".position" in tracks["/drake/gaze/ray"]
+
+
+def test_a_frame_says_when_what_and_which_is_the_goal():
+    plain = render_gaze_overlay(_grey(), [np.nan] * 4, CENTRES, [1, 1, 1], [0.2, 0.7, 0.1], 16.0,
+                                names=["mug", "bowl", "can"])
+    frame = render_gaze_overlay(_grey(), [np.nan] * 4, CENTRES, [1, 1, 1], [0.2, 0.7, 0.1], 16.0,
+                                names=["mug", "bowl", "can"], true_goal=0,
+                                caption="t =   1.25 s   gaze belief", scale_title="p(goal)")
+    diff = np.abs(frame.astype(int) - plain.astype(int)).sum(axis=2) > 0
+    # The caption: white text in the top-left corner.
+    corner = frame[:30, :120]
+    assert np.any(np.all(corner > 240, axis=2)) and diff[:30, :120].any()
+    # The colour scale at the right edge, on a 640x480 frame: the bar spans x 578-592 and
+    # y 96-312; red-ish at its top (p = 1), blue-ish at its bottom (p = 0).
+    big = render_gaze_overlay(_grey((480, 640)), [np.nan] * 4, CENTRES, [1, 1, 1],
+                              [0.2, 0.7, 0.1], 16.0, scale_title="p(goal)")
+    top, bottom = big[100, 585].astype(int), big[308, 585].astype(int)
+    assert top[0] > top[2] + 40 and bottom[2] > bottom[0] + 40, (top, bottom)
+    # A yellow ring around the goal (the mug), none around the others.
+    def yellow_near(centre):
+        x, y = int(centre[0]), int(centre[1])
+        patch = frame[max(y - 20, 0):y + 21, max(x - 20, 0):x + 21].astype(int)
+        return np.any((patch[..., 0] > 200) & (patch[..., 1] > 180) & (patch[..., 2] < 80))
+    assert yellow_near(CENTRES[0]) and not yellow_near(CENTRES[2])
+
+
+def test_an_mp4_is_h264_or_falls_back_to_vp9_webm(tmp_path):
+    from drake_sa.sim.systems.gaze_heatmap_recorder import open_video_writer
+
+    writer, path, fourcc = open_video_writer(tmp_path / "clip.mp4", 30.0, 64, 48)
+    for k in range(5):
+        writer.write(np.full((48, 64, 3), 40 * k, np.uint8))
+    writer.release()
+    assert (fourcc, path.suffix) in (("avc1", ".mp4"), ("VP90", ".webm"))
+    capture = cv2.VideoCapture(str(path))
+    assert int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) == 5
+    written = int(capture.get(cv2.CAP_PROP_FOURCC)).to_bytes(4, "little").decode().lower()
+    assert written in ("avc1", "h264", "vp90")  # never MPEG-4 Part 2, which Chromium cannot play

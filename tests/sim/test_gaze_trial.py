@@ -38,9 +38,12 @@ def test_detected_fiducials_render_and_write_the_heatmap_video(tmp_path):
     scenario = load_scenario()
     scenario.duration = 1.0
     video = tmp_path / "gaze_heatmap.mp4"
-    m = run_trial(scenario, "shared_gaze", video_path=video).metrics
+    result = run_trial(scenario, "shared_gaze", video_path=video)
+    m = result.metrics
     assert m["unknown_markers"] == 0
-    capture = cv2.VideoCapture(str(video))
+    # H.264 where OpenCV has it, else VP9 in WebM: both play in a browser.
+    assert result.video is not None and result.video.suffix in (".mp4", ".webm")
+    capture = cv2.VideoCapture(str(result.video))
     # One frame per 1/30 s at half-frame offsets: 30 frames in 1 s, at the camera's 1280×720.
     assert int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) == 30
     ok, frame = capture.read()

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import os
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -17,8 +20,48 @@ from drake_sa.gaze.heatmap import render_gaze_overlay
 
 _log = logging.getLogger(__name__)
 
-#: The codec for each file suffix. opencv-python-headless's bundled FFmpeg writes both here.
-FOURCC = {".mp4": "mp4v", ".avi": "MJPG"}
+#: The codecs tried for each file suffix, in order, with the suffix each writes. An .mp4 is
+#: H.264 where OpenCV's FFmpeg has an H.264 encoder; opencv-python-headless's wheels have none
+#: (no x264), so it falls back to VP9 in WebM, the other codec every current browser plays.
+#: MPEG-4 Part 2 ('mp4v'), which such wheels do write, is not used: Chromium cannot play it.
+CODECS = {".mp4": (("avc1", ".mp4"), ("VP90", ".webm")), ".webm": (("VP90", ".webm"),),
+          ".avi": (("MJPG", ".avi"),)}
+
+
+@contextlib.contextmanager
+def _quiet_native_stderr():
+    """Keeps FFmpeg's and OpenCV's C-level messages about codecs it tries (and does not have)
+    off the terminal while a writer is opened."""
+    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
+    level = cv2.utils.logging.getLogLevel()
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 2)
+            yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        cv2.utils.logging.setLogLevel(level)
+
+
+def open_video_writer(path: Path, fps: float, width: int, height: int
+                      ) -> tuple[cv2.VideoWriter, Path, str]:
+    """A writer for ``path`` with the first codec of :data:`CODECS` OpenCV can write, the file it
+    writes (its suffix may differ from ``path``'s) and the codec."""
+    for fourcc, suffix in CODECS[path.suffix.lower()]:
+        target = path.with_suffix(suffix)
+        with _quiet_native_stderr():
+            writer = cv2.VideoWriter(str(target), cv2.VideoWriter_fourcc(*fourcc), fps,
+                                     (width, height))
+        if writer.isOpened():
+            return writer, target, fourcc
+        writer.release()
+    tried = ", ".join(f for f, _ in CODECS[path.suffix.lower()])
+    raise RuntimeError(f"GazeHeatmapRecorder: OpenCV cannot write {path} with any of {tried}; "
+                       "try a .avi (MJPG)")
 
 
 class GazeHeatmapRecorder(LeafSystem):
@@ -27,8 +70,10 @@ class GazeHeatmapRecorder(LeafSystem):
     Each frame (:func:`drake_sa.gaze.heatmap.render_gaze_overlay`): the camera image, the heat map of
     ``gaze_distribution`` around the visible objects' image centres (Gaussian blobs of radius
     ``sigma_px``, in absolute probability units, JET colours at ``alpha``), each visible object
-    labelled "name p", and the gaze marker (green crosshair; a grey ring when the confidence is
-    below ``min_confidence``; nothing when there is no gaze).
+    labelled "name p" (the ``true_goal`` ringed and marked "(goal)"), the gaze marker (green
+    crosshair; a grey ring when the confidence is below ``min_confidence``; nothing when there
+    is no gaze), the colour scale titled ``belief_name`` and, top left, the time and
+    ``belief_name``.
 
     .. pydrake_system::
 
@@ -45,7 +90,9 @@ class GazeHeatmapRecorder(LeafSystem):
     px; ``object_visible`` (G) is > 0.5 when object i is in view; ``gaze_distribution`` (G) is
     what to show: the smoothed gaze belief or the per-frame distribution, the caller chooses.
 
-    The file (``.mp4``: 'mp4v' codec, or ``.avi``: MJPG) plays at ``fps``. A periodic publish
+    The file plays at ``fps``: an ``.mp4`` is H.264 where OpenCV can write it, else VP9 in a
+    ``.webm`` beside it (:data:`CODECS`; :attr:`path` is the file written), which browsers
+    play; ``.webm`` is VP9 and ``.avi`` MJPG. A periodic publish
     at t = ``offset`` + k/``fps`` writes one frame per period, so simulating [0, T] with the
     default offset 0 writes floor(T·fps) + 1 frames: t = 0 is included (Simulator.Initialize
     publishes it) and so is t = T when k/fps lands on T exactly (1 s at 30 fps: 31 frames;
@@ -67,11 +114,12 @@ class GazeHeatmapRecorder(LeafSystem):
     def __init__(self, path: str | Path, fps: float, width: int, height: int,
                  goal_names: Sequence[str], sigma_px: float, *, alpha: float = 0.5,
                  min_confidence: float = DEFAULT_MIN_CONFIDENCE, labels: bool = True,
-                 offset: float = 0.0):
+                 offset: float = 0.0, true_goal: int | None = None,
+                 belief_name: str = "p(goal | gaze)"):
         super().__init__()
         self._path = Path(path)
-        if self._path.suffix.lower() not in FOURCC:
-            raise ValueError(f"GazeHeatmapRecorder: path must end in one of {list(FOURCC)}, "
+        if self._path.suffix.lower() not in CODECS:
+            raise ValueError(f"GazeHeatmapRecorder: path must end in one of {list(CODECS)}, "
                              f"got {self._path}")
         if not fps > 0 or width <= 0 or height <= 0 or not sigma_px > 0:
             raise ValueError("GazeHeatmapRecorder: fps, width, height and sigma_px must be "
@@ -87,6 +135,7 @@ class GazeHeatmapRecorder(LeafSystem):
         self._alpha = float(alpha)
         self._min_confidence = float(min_confidence)
         self._labels = bool(labels)
+        self._true_goal, self._belief_name = true_goal, belief_name
         self._writer: cv2.VideoWriter | None = None
         self._frame_times: list[float] = []
         self._last_time = -np.inf
@@ -102,6 +151,8 @@ class GazeHeatmapRecorder(LeafSystem):
 
     @property
     def path(self) -> Path:
+        """The video file: the given path, or its .webm fallback once the first frame is written
+        (see :data:`CODECS`)."""
         return self._path
 
     @property
@@ -125,7 +176,9 @@ class GazeHeatmapRecorder(LeafSystem):
             self._object_visible_input.Eval(context),
             self._gaze_distribution_input.Eval(context), self._sigma_px,
             names=self._names, alpha=self._alpha, min_confidence=self._min_confidence,
-            labels=self._labels)
+            labels=self._labels, true_goal=self._true_goal,
+            caption=f"t = {context.get_time():6.2f} s   {self._belief_name}",
+            scale_title=self._belief_name)
 
     def _write_frame(self, context: Context) -> EventStatus:
         t = context.get_time()
@@ -148,13 +201,9 @@ class GazeHeatmapRecorder(LeafSystem):
 
     def _open(self) -> None:
         self._path.parent.mkdir(parents=True, exist_ok=True)
-        fourcc = FOURCC[self._path.suffix.lower()]
-        writer = cv2.VideoWriter(str(self._path), cv2.VideoWriter_fourcc(*fourcc), self._fps,
-                                 (self._width, self._height))
-        if not writer.isOpened():
-            raise RuntimeError(f"GazeHeatmapRecorder: OpenCV cannot write {self._path} with "
-                               f"codec '{fourcc}'; try the other of {list(FOURCC)}")
-        self._writer = writer
+        self._writer, self._path, fourcc = open_video_writer(self._path, self._fps,
+                                                             self._width, self._height)
+        _log.debug("GazeHeatmapRecorder: writing %s (%s)", self._path, fourcc)
 
     def close(self) -> None:
         """Finishes the video file. Idempotent; a no-op if no frame was ever written."""
