@@ -5,17 +5,32 @@ An episode is a folder::
     EPISODE/
       gaze.csv      t, x, y[, confidence]      t in s (non-decreasing); confidence default 1;
                                                empty x, y or confidence: no gaze (a blink)
-      objects.csv   t, object, x, y            an object's position holds until its next row;
-                                               empty x and y: unknown (e.g. out of view) from t
+      objects.csv   t, object, x, y[, x0, y0, x1, y1, x2, y2, x3, y3]
+                                               an object's position holds until its next row;
+                                               empty x and y: unknown (e.g. out of view, or in the
+                                               hand) from t; x0..y3 (optional, all eight or none):
+                                               the object's outline as 4 corners in order around
+                                               it, empty on a row with unknown position
       events.csv    t, object[, candidates]    the goal chosen at t (e.g. the object grasped);
                                                candidates: ';'-joined names eligible at t, default
-                                               every object with a known position at t
-      episode.json  optional {"units": "px"|"normalized"|"m"|"cm", "sigma": number}
+                                               every object with a known position at t; the goal
+                                               must be one of them
+      episode.json  optional JSON object
 
-Any source whose gaze and objects share a 2D frame fits: a world camera image (px), a tracked
-surface (normalised or scaled), a screen. A malformed file raises
-:class:`drake_sa.trackers.pupil.DataFileError` naming the file, line and column. :func:`episode_from_surface`
-and :func:`episode_from_world` convert Pupil exports to this format.
+episode.json's keys (each optional):
+
+    units        "px" | "normalized" | "m" | "cm" (default "px")
+    sigma        a positive number: the likelihood's σ in ``units`` (default: the replay's)
+    source, description, licence, participant, recording
+                 text, kept in :attr:`Episode.metadata`; ``participant`` groups episodes for
+                 participant-disjoint cross-validation (``drake-sa replay --cv participants``)
+
+A known key with a value of the wrong type is an error; an unknown key is a warning (and is
+dropped). Any other column in a CSV file is ignored. Any source whose gaze and objects share a 2D
+frame fits: a world camera image (px), a tracked surface (normalised or scaled), a screen, a table
+top in cm (:mod:`drake_sa.trackers.gaipat`). A malformed file raises
+:class:`drake_sa.trackers.pupil.DataFileError` naming the file, line and column.
+:func:`episode_from_surface` and :func:`episode_from_world` convert Pupil exports to this format.
 """
 
 from __future__ import annotations
@@ -36,6 +51,9 @@ _log = logging.getLogger(__name__)
 
 UNITS = ("px", "normalized", "m", "cm")
 DEFAULT_UNITS = "px"
+#: episode.json's free-text keys, kept in Episode.metadata.
+METADATA_KEYS = ("source", "description", "licence", "participant", "recording")
+CORNER_COLUMNS = tuple(f"{a}{i}" for i in range(4) for a in "xy")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -45,7 +63,9 @@ class Episode:
     gaze_t (N,), gaze_xy (N, 2), gaze_confidence (N,); objects (G,) names; object_t (M,),
     object_index (M,) into ``objects``, object_xy (M, 2) (NaN: unknown from then on); event_t (E,),
     event_object (E,) index of the goal; event_candidates: per event a tuple of object indices, or
-    None for "every object with a known position at t"; units; sigma (None: the replay's default).
+    None for "every object with a known position at t"; units; sigma (None: the replay's default);
+    name; object_corners (M, 4, 2) per object row, or None when objects.csv has no outlines;
+    metadata: episode.json's text keys (METADATA_KEYS).
     """
 
     gaze_t: np.ndarray
@@ -61,6 +81,13 @@ class Episode:
     units: str = DEFAULT_UNITS
     sigma: float | None = None
     name: str = ""
+    object_corners: np.ndarray | None = None
+    metadata: Mapping[str, str] = dataclasses.field(default_factory=dict)
+
+    @property
+    def participant(self) -> str:
+        """episode.json's ``participant``, else the episode's name (one participant each)."""
+        return self.metadata.get("participant") or self.name
 
     @property
     def num_events(self) -> int:
@@ -125,7 +152,28 @@ def _read_gaze(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return t, xy.reshape(len(table), 2), confidence
 
 
-def _read_objects(path: Path) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, np.ndarray]:
+def _read_corners(table: CsvTable, xy: np.ndarray) -> np.ndarray | None:
+    """The optional outline columns x0..y3 as (M, 4, 2); all eight or none."""
+    present = [c for c in CORNER_COLUMNS if table.column(c) is not None]
+    if not present:
+        return None
+    if len(present) != len(CORNER_COLUMNS):
+        missing = next(c for c in CORNER_COLUMNS if c not in present)
+        raise DataFileError(table.path, 1, missing, "an outline needs all of "
+                            + ", ".join(CORNER_COLUMNS))
+    values = np.column_stack([table.floats(c, allow_empty=True) for c in CORNER_COLUMNS])
+    known = np.isfinite(xy[:, 0])
+    bad = np.flatnonzero(known[:, None] & ~np.isfinite(values))
+    if bad.size:
+        k = int(bad[0]) // len(CORNER_COLUMNS)
+        column = CORNER_COLUMNS[int(np.flatnonzero(~np.isfinite(values[k]))[0])]
+        raise DataFileError(table.path, int(table.lines[k]), column,
+                            "a row with a known position needs all 4 corners")
+    return values.reshape(len(table), 4, 2)
+
+
+def _read_objects(path: Path) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, np.ndarray,
+                                       np.ndarray | None]:
     table = read_csv_table(path)
     t = table.floats("t")
     _check_finite(table, t, "t")
@@ -140,10 +188,13 @@ def _read_objects(path: Path) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, 
         k = int(np.flatnonzero(half)[0])
         raise DataFileError(path, int(table.lines[k]), "x" if np.isnan(xy[k, 0]) else "y",
                             "x and y must both be given or both be empty")
+    corners = _read_corners(table, xy)
     objects = tuple(dict.fromkeys(names))
-    index = np.array([objects.index(n) for n in names], dtype=np.int64)
+    lookup = {n: i for i, n in enumerate(objects)}
+    index = np.array([lookup[n] for n in names], dtype=np.int64)
     order = np.argsort(t, kind="stable")
-    return objects, t[order], index[order], xy[order]
+    return (objects, t[order], index[order], xy[order],
+            None if corners is None else corners[order])
 
 
 def _read_events(path: Path, objects: Sequence[str],
@@ -176,13 +227,14 @@ def _read_events(path: Path, objects: Sequence[str],
     return t, goals, tuple(candidates)
 
 
-def _read_meta(path: Path) -> tuple[str, float | None]:
+def _read_meta(path: Path) -> tuple[str, float | None, dict[str, str]]:
+    """(units, sigma, metadata) from episode.json (see the module docstring for the rules)."""
     if not path.exists():
-        return DEFAULT_UNITS, None
+        return DEFAULT_UNITS, None, {}
     data = load_json(path)
-    unknown = sorted(set(data) - {"units", "sigma"})
-    if unknown:
-        raise DataFileError(path, None, unknown[0], "unknown key; expected 'units' and 'sigma'")
+    known = ("units", "sigma") + METADATA_KEYS
+    for key in sorted(set(data) - set(known)):
+        _log.warning("%s: unknown key %r ignored; expected %s", path, key, ", ".join(known))
     units = data.get("units", DEFAULT_UNITS)
     if units not in UNITS:
         raise DataFileError(path, None, "units", f"expected one of {', '.join(UNITS)}, got {units!r}")
@@ -190,7 +242,13 @@ def _read_meta(path: Path) -> tuple[str, float | None]:
     if sigma is not None and (isinstance(sigma, bool) or not isinstance(sigma, (int, float))
                               or not np.isfinite(sigma) or sigma <= 0):
         raise DataFileError(path, None, "sigma", f"expected a positive number, got {sigma!r}")
-    return units, None if sigma is None else float(sigma)
+    metadata = {}
+    for key in METADATA_KEYS:
+        if key in data:
+            if not isinstance(data[key], str):
+                raise DataFileError(path, None, key, f"expected text, got {data[key]!r}")
+            metadata[key] = data[key]
+    return units, None if sigma is None else float(sigma), metadata
 
 
 def read_episode(folder: Path | str) -> Episode:
@@ -199,13 +257,14 @@ def read_episode(folder: Path | str) -> Episode:
     if not folder.is_dir():
         raise DataFileError(folder, None, None, "not an episode folder (no such directory)")
     gaze_t, gaze_xy, confidence = _read_gaze(folder / "gaze.csv")
-    objects, object_t, object_index, object_xy = _read_objects(folder / "objects.csv")
+    objects, object_t, object_index, object_xy, corners = _read_objects(folder / "objects.csv")
     if not objects:
         raise DataFileError(folder / "objects.csv", None, None, "no objects")
     event_t, event_object, candidates = _read_events(folder / "events.csv", objects)
-    units, sigma = _read_meta(folder / "episode.json")
+    units, sigma, metadata = _read_meta(folder / "episode.json")
     episode = Episode(gaze_t, gaze_xy, confidence, objects, object_t, object_index, object_xy,
-                      event_t, event_object, candidates, units, sigma, folder.name)
+                      event_t, event_object, candidates, units, sigma, folder.name, corners,
+                      metadata)
     _log.debug("%s: %d gaze samples, %d objects, %d events", folder, gaze_t.size, len(objects),
                event_t.size)
     return episode
@@ -230,9 +289,12 @@ def write_episode(episode: Episode, folder: Path | str) -> Path:
             w.writerow([_number(t), _number(x), _number(y), _number(c)])
     with (folder / "objects.csv").open("w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["t", "object", "x", "y"])
-        for t, g, (x, y) in zip(episode.object_t, episode.object_index, episode.object_xy):
-            w.writerow([_number(t), episode.objects[g], _number(x), _number(y)])
+        corners = episode.object_corners
+        w.writerow(["t", "object", "x", "y"] + (list(CORNER_COLUMNS) if corners is not None else []))
+        for k, (t, g, (x, y)) in enumerate(zip(episode.object_t, episode.object_index,
+                                               episode.object_xy)):
+            outline = [] if corners is None else [_number(v) for v in corners[k].reshape(-1)]
+            w.writerow([_number(t), episode.objects[g], _number(x), _number(y)] + outline)
     with (folder / "events.csv").open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["t", "object", "candidates"])
@@ -242,6 +304,7 @@ def write_episode(episode: Episode, folder: Path | str) -> Path:
     meta: dict = {"units": episode.units}
     if episode.sigma is not None:
         meta["sigma"] = episode.sigma
+    meta.update({k: v for k, v in episode.metadata.items() if k in METADATA_KEYS})
     (folder / "episode.json").write_text(json.dumps(meta, indent=2) + "\n")
     return folder
 
