@@ -66,8 +66,11 @@ def make_detector_parameters() -> cv2.aruco.DetectorParameters:
     - Not ``CORNER_REFINE_APRILTAG``: on the same frames it detected half as many tags (it
       drops those under about 2 px per cell), took 9 ms, and its corners are offset by about
       +0.45 px in u and v (AprilTag's pixel-centre convention, not undone by OpenCV).
-    - Everything else at OpenCV's defaults (adaptive threshold windows 3-23 px, minimum
-      perimeter 3% of the image's larger side, no ArUco3 decimation): no setting tried
+    - Adaptive threshold windows 3 and 23 px (``adaptiveThreshWinSizeStep`` 20 instead of
+      OpenCV's 10, which adds a 13 px window): on 16 rendered head poses at 1280x720 and
+      640x480 the same tags and the identical corners, in a third to two thirds of the time.
+    - Everything else at OpenCV's defaults (minimum perimeter 3% of the image's larger side,
+      no ArUco3 decimation: it drops the small tags): no setting tried
       (finer bit sampling, wider polygon tolerance, more threshold windows, error-correction
       rate) decoded any additional small tag.
     """
@@ -77,6 +80,7 @@ def make_detector_parameters() -> cv2.aruco.DetectorParameters:
     params.relativeCornerRefinmentWinSize = 0.5
     params.cornerRefinementMaxIterations = 30
     params.cornerRefinementMinAccuracy = 0.01
+    params.adaptiveThreshWinSizeStep = 20
     return params
 
 

@@ -42,6 +42,11 @@ _log = logging.getLogger(__name__)
 
 #: Name of the collision geometry whose shape describes an object (see models/scene).
 MAIN_GEOMETRY = "main"
+#: Models the world camera does not render (their visuals keep the illustration role, so
+#: Meshcat still shows them). The floor is only ever the background of the head's view; the
+#: renderer's clear colour (``world_camera.CLEAR_COLOR``, the floor's grey as rendered) stands
+#: in for it, and a cleared pixel costs the software renderer far less than a shaded one.
+CAMERA_HIDDEN_MODELS = ("floor",)
 
 
 @dataclasses.dataclass
@@ -222,6 +227,7 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None,
             raise ScenarioError(f"goals: the directives add no model named '{goal.object}'")
     goal_instances = [plant.GetModelInstanceByName(g.object) for g in scenario.goals]
     plant.Finalize()
+    _hide_from_cameras(plant, scene_graph, CAMERA_HIDDEN_MODELS)
 
     context = plant.CreateDefaultContext()
     q0 = plant.GetPositions(context, robot)
@@ -285,6 +291,19 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None,
     diagram.set_name("station")
     return Station(diagram, plant, scene_graph, control_plant, robot, goals, q0, diff_ik,
                    interpolator, camera_K)
+
+
+def _hide_from_cameras(plant: MultibodyPlant, scene_graph: SceneGraph,
+                       models: typing.Iterable[str]) -> None:
+    """Removes the perception role from the visuals of ``models`` (those the plant has)."""
+    inspector = scene_graph.model_inspector()
+    for name in models:
+        if not plant.HasModelInstanceNamed(name):
+            continue
+        for body_index in plant.GetBodyIndices(plant.GetModelInstanceByName(name)):
+            for geometry_id in plant.GetVisualGeometriesForBody(plant.get_body(body_index)):
+                if inspector.GetPerceptionProperties(geometry_id) is not None:
+                    scene_graph.RemoveRole(plant.get_source_id(), geometry_id, Role.kPerception)
 
 
 def _add_head_and_camera(builder: DiagramBuilder, scene_graph: SceneGraph,

@@ -25,6 +25,10 @@ from drake_sa.gaze.fiducials import vtk_render_intrinsics
 
 #: The camera renders what lies between these distances from it [m].
 CLIPPING_NEAR, CLIPPING_FAR = 0.05, 5.0
+#: The world camera renderer's background: the grey the floor renders as (the station hides
+#: the floor from cameras, see ``station.CAMERA_HIDDEN_MODELS``), so tags at the table's edge
+#: keep their contrast against what lies beyond it.
+CLEAR_COLOR = (0.3, 0.3, 0.3)
 #: The type RenderEngineVtk reports (its K convention is the one :func:`add_world_camera` knows).
 VTK_RENDERER_TYPE = "RenderEngineVtk"
 
@@ -142,7 +146,8 @@ def add_world_camera(builder: DiagramBuilder, scene_graph: SceneGraph, frame_id:
     :class:`GazeCamera`).
     """
     if not scene_graph.HasRenderer(renderer_name):
-        scene_graph.AddRenderer(renderer_name, MakeRenderEngineVtk(RenderEngineVtkParams()))
+        scene_graph.AddRenderer(renderer_name, MakeRenderEngineVtk(
+            RenderEngineVtkParams(default_clear_color=np.array(CLEAR_COLOR))))
     renderer_type = scene_graph.GetRendererTypeName(renderer_name)
     if not renderer_type.endswith(VTK_RENDERER_TYPE):
         raise ValueError(f"add_world_camera: renderer '{renderer_name}' is a {renderer_type}; "

@@ -36,7 +36,7 @@
     <visual>
       <origin xyz="0 0.0008 -0.059375" rpy="-0.013472868961 3.141592653589793 0" />
       <geometry>
-        <drake:capsule radius="0.045" length="0.11876077845820984" />
+        <mesh filename="meshes/capsule_r0.0450_l0.11876.obj" />
       </geometry>
       <material name="jaco_dark_grey" />
     </visual>
@@ -56,7 +56,7 @@
     <visual>
       <origin xyz="0 -0.1025 0" rpy="1.5707963267948966 0 0" />
       <geometry>
-        <drake:capsule radius="0.045" length="0.205" />
+        <mesh filename="meshes/capsule_r0.0450_l0.20500.obj" />
       </geometry>
       <material name="jaco_dark_grey" />
     </visual>
@@ -76,7 +76,7 @@
     <visual>
       <origin xyz="0 0 -0.1025" rpy="0 3.141592653589793 0" />
       <geometry>
-        <drake:capsule radius="0.04" length="0.205" />
+        <mesh filename="meshes/capsule_r0.0400_l0.20500.obj" />
       </geometry>
       <material name="jaco_dark_grey" />
     </visual>
@@ -96,7 +96,7 @@
     <visual>
       <origin xyz="0 0.10365 -0.0057" rpy="-1.515858898759 3.141592653589793 0" />
       <geometry>
-        <drake:capsule radius="0.04" length="0.20761322212229164" />
+        <mesh filename="meshes/capsule_r0.0400_l0.20761.obj" />
       </geometry>
       <material name="jaco_dark_grey" />
     </visual>
@@ -116,7 +116,7 @@
     <visual>
       <origin xyz="0 0 -0.051875" rpy="0 3.141592653589793 0" />
       <geometry>
-        <drake:capsule radius="0.035" length="0.10375" />
+        <mesh filename="meshes/capsule_r0.0350_l0.10375.obj" />
       </geometry>
       <material name="jaco_dark_grey" />
     </visual>
@@ -136,7 +136,7 @@
     <visual>
       <origin xyz="0 0.051875 0" rpy="-1.5707963267948966 0 0" />
       <geometry>
-        <drake:capsule radius="0.035" length="0.10375" />
+        <mesh filename="meshes/capsule_r0.0350_l0.10375.obj" />
       </geometry>
       <material name="jaco_dark_grey" />
     </visual>
@@ -177,7 +177,7 @@
     <visual>
       <origin xyz="0.022 0 0" rpy="0 1.5707963267948966 0" />
       <geometry>
-        <drake:capsule radius="0.009" length="0.044" />
+        <mesh filename="meshes/capsule_r0.0090_l0.04400.obj" />
       </geometry>
       <material name="jaco_light_grey" />
     </visual>
@@ -197,7 +197,7 @@
     <visual>
       <origin xyz="0.02 0 0" rpy="0 1.5707963267948966 0" />
       <geometry>
-        <drake:capsule radius="0.008" length="0.04" />
+        <mesh filename="meshes/capsule_r0.0080_l0.04000.obj" />
       </geometry>
       <material name="jaco_light_grey" />
     </visual>
@@ -217,7 +217,7 @@
     <visual>
       <origin xyz="0.022 0 0" rpy="0 1.5707963267948966 0" />
       <geometry>
-        <drake:capsule radius="0.009" length="0.044" />
+        <mesh filename="meshes/capsule_r0.0090_l0.04400.obj" />
       </geometry>
       <material name="jaco_light_grey" />
     </visual>
@@ -237,7 +237,7 @@
     <visual>
       <origin xyz="0.02 0 0" rpy="0 1.5707963267948966 0" />
       <geometry>
-        <drake:capsule radius="0.008" length="0.04" />
+        <mesh filename="meshes/capsule_r0.0080_l0.04000.obj" />
       </geometry>
       <material name="jaco_light_grey" />
     </visual>
@@ -257,7 +257,7 @@
     <visual>
       <origin xyz="0.022 0 0" rpy="0 1.5707963267948966 0" />
       <geometry>
-        <drake:capsule radius="0.009" length="0.044" />
+        <mesh filename="meshes/capsule_r0.0090_l0.04400.obj" />
       </geometry>
       <material name="jaco_light_grey" />
     </visual>
@@ -277,7 +277,7 @@
     <visual>
       <origin xyz="0.02 0 0" rpy="0 1.5707963267948966 0" />
       <geometry>
-        <drake:capsule radius="0.008" length="0.04" />
+        <mesh filename="meshes/capsule_r0.0080_l0.04000.obj" />
       </geometry>
       <material name="jaco_light_grey" />
     </visual>

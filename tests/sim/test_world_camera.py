@@ -30,7 +30,7 @@ from drake_sa.humans.head_motion import base_head_pose, look_at
 from drake_sa.sim.scenario import load_scenario
 from drake_sa.sim.station import make_parser
 from drake_sa.gaze.systems.gaze_camera import GazeCamera, direction_to_pixel
-from drake_sa.sim.world_camera import WorldCamera, add_world_camera
+from drake_sa.sim.world_camera import CLEAR_COLOR, WorldCamera, add_world_camera
 from drake_sa.humans.systems.head_pose_source import FRAME_NAME, SOURCE_NAME, HeadPoseSource
 
 WIDTH, HEIGHT, FOV_Y, FPS = 1280, 720, math.radians(60.0), 30.0
@@ -254,7 +254,8 @@ def test_head_geometry_is_invisible_to_cameras(rig: Rig, frames: dict[str, np.nd
     """The same views rendered in a scene with no head geometry at all are identical."""
     builder = DiagramBuilder()
     _, scene_graph = add_scene(builder)
-    scene_graph.AddRenderer("vtk", MakeRenderEngineVtk(RenderEngineVtkParams()))
+    scene_graph.AddRenderer("vtk", MakeRenderEngineVtk(
+        RenderEngineVtkParams(default_clear_color=np.array(CLEAR_COLOR))))
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     query = scene_graph.get_query_output_port().Eval(scene_graph.GetMyContextFromRoot(context))
