@@ -61,6 +61,8 @@ def print_report(report: dict) -> None:
           f"{spread(rtf['shared_gaze_projected'])}")
     print(f"  (c) shared_gaze, 30 Hz rendering + AprilTags    "
           f"{spread(rtf['shared_gaze_rendered'])}")
+    print(f"  (c') the same at Pupil Core's 640x480            "
+          f"{spread(rtf['shared_gaze_rendered_640x480'])}")
     print(f"  wall time (b)/(a) for the same simulated time   {spread(ratio)}")
     print("where (c)'s time goes, ms of wall time per simulated second")
     stages = report["stage_ms_per_sim_s"]

@@ -39,10 +39,12 @@ from drake_sa.sim.scenario import load_scenario
 
 #: Targets per tick for the policy's scaling curve (G goals × 10 targets each, or 3 × 1).
 TARGET_COUNTS = (3, 30, 300, 3000)
-#: The interleaved cases: (condition, localisation).
-CASES = {"teleop": ("teleop", "projected"),
-         "shared_gaze_projected": ("shared_gaze", "projected"),
-         "shared_gaze_rendered": ("shared_gaze", "detected")}
+#: The interleaved cases: (condition, localisation, world image size; None: the scenario's).
+#: (c') is Pupil Core's 640x480 world-camera mode, σ in degrees unchanged.
+CASES = {"teleop": ("teleop", "projected", None),
+         "shared_gaze_projected": ("shared_gaze", "projected", None),
+         "shared_gaze_rendered": ("shared_gaze", "detected", None),
+         "shared_gaze_rendered_640x480": ("shared_gaze", "detected", (640, 480))}
 #: Source files of the Python systems, by the stage their callbacks are charged to.
 STAGE_FILES = {
     "simulated_user": ("humans/systems/joystick_user_model.py", "humans/systems/joystick_input.py"),
@@ -59,9 +61,12 @@ STAGE_FILES = {
 STAGES = ("plant", "diff_ik", *STAGE_FILES, "meshcat")
 
 
-def _trial(condition: str, localization: str, meshcat: Meshcat | None = None) -> TrialDiagram:
+def _trial(condition: str, localization: str, size: tuple[int, int] | None = None,
+           meshcat: Meshcat | None = None) -> TrialDiagram:
     scenario = load_scenario(DEFAULT_SCENARIO)
     scenario.gaze.localization = localization
+    if size is not None:
+        scenario.gaze.width, scenario.gaze.height = size
     scenario.gaze.video = False
     return build_diagram(scenario, condition, meshcat)
 
@@ -93,7 +98,7 @@ def interleaved_realtime_factors(sim_time: float, render_time: float,
     ratio = []
     for _ in range(repeats):
         walls = {}
-        for name, (_, localization) in CASES.items():
+        for name, (_, localization, _) in CASES.items():
             duration = render_time if localization == "detected" else sim_time
             walls[name] = _simulate(trials[name], duration)
             rtf[name].append(duration / walls[name])
@@ -169,7 +174,7 @@ def stage_breakdown(render_time: float) -> dict[str, float]:
     ms["diff_ik"] = 1e3 * _diff_ik_seconds_per_update(trial) / period
     ms["plant"] = max(1e3 * wall / render_time - sum(ms.values()), 0.0)
     # Meshcat by difference: case (b) with the visualizer and the displays, and without.
-    with_meshcat = _simulate(_trial("shared_gaze", "projected", Meshcat()), render_time)
+    with_meshcat = _simulate(_trial("shared_gaze", "projected", meshcat=Meshcat()), render_time)
     without = _simulate(_trial("shared_gaze", "projected"), render_time)
     ms["meshcat"] = max(1e3 * (with_meshcat - without) / render_time, 0.0)
     return {stage: ms[stage] for stage in STAGES}

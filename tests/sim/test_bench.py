@@ -13,12 +13,14 @@ def test_bench_prints_and_writes_every_figure(tmp_path):
                           "--render-time", "0.2", "--repeats", "2", "--no-study",
                           "--json", str(out)], capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr
-    for line in ("(a) teleop", "(b) shared_gaze", "(c) shared_gaze", "(b)/(a)", "per target",
+    for line in ("(a) teleop", "(b) shared_gaze", "(c) shared_gaze", "(c') the same", "(b)/(a)",
+                 "per target",
                  "render", "diff_ik", "plant"):
         assert line in run.stdout
     report = json.loads(out.read_text())
     rtf = report["realtime_factor"]
-    assert set(rtf) == {"teleop", "shared_gaze_projected", "shared_gaze_rendered"}
+    assert set(rtf) == {"teleop", "shared_gaze_projected", "shared_gaze_rendered",
+                        "shared_gaze_rendered_640x480"}
     for figure in [*rtf.values(), report["wall_ratio_shared_gaze_over_teleop"]]:
         assert len(figure["runs"]) == 2
         assert figure["min"] <= figure["median"] <= figure["max"] and figure["min"] > 0
