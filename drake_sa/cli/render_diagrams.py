@@ -23,6 +23,7 @@ def main(argv: list[str] | None = None) -> int:
     from drake_sa.sim.graphs import current_graphs
 
     dot = shutil.which("dot")
+    args.out.mkdir(parents=True, exist_ok=True)
     for name, text in current_graphs().items():
         path = args.out / name
         path.write_text(text)
