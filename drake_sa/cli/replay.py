@@ -1,4 +1,4 @@
-"""``drake-sa replay``: score the gaze goal predictor on recorded episodes (numpy only, no Drake).
+"""``drake-sa replay``: score gaze goal models on recorded episodes (numpy only, no Drake).
 
 The scoring itself is :mod:`drake_sa.evaluation.replay`; this module is its command line.
 """
@@ -6,18 +6,25 @@ The scoring itself is :mod:`drake_sa.evaluation.replay`; this module is its comm
 from __future__ import annotations
 
 import argparse
+import csv
 import json
+import logging
+import time
 from pathlib import Path
 
 import numpy as np
 
 from drake_sa.errors import ReplayError
-from drake_sa.evaluation.replay import (DEFAULT_LEADS, DEFAULT_SIGMA, FILTERS, PUPIL_WORLD_K,
-                                        LastFrameFilter, filter_params, fit, make_filter,
-                                        score_episode, summarize)
+from drake_sa.evaluation.replay import (BASELINES, DEFAULT_LEADS, DEFAULT_SIGMA, MODELS,
+                                        PUPIL_WORLD_K, cross_validate, fit_baseline, fit_model,
+                                        model_params, per_event_rows, predict, predict_baseline,
+                                        prepare, report_for)
+from drake_sa.gaze.attention import PARAMS_FILE
 from drake_sa.gaze.likelihood import sigma_pixels
 from drake_sa.trackers.episodes import Episode, read_episode
 from drake_sa.trackers.pupil import DEFAULT_MIN_CONFIDENCE
+
+_log = logging.getLogger(__name__)
 
 
 def _leads(text: str) -> list[float]:
@@ -33,22 +40,28 @@ def _leads(text: str) -> list[float]:
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Registers ``drake-sa replay``."""
     p = subparsers.add_parser(
-        "replay", help="score the gaze goal predictor on recorded episodes",
-        description="Run the fixation-to-goal likelihood and a smoothing filter over recorded "
-        "gaze episodes (folders of gaze.csv, objects.csv, events.csv, episode.json) and score the "
-        "prediction of each event's goal at lead times before it.")
+        "replay", help="score gaze goal models on recorded episodes",
+        description="Run a gaze goal model over recorded gaze episodes (folders of gaze.csv, "
+        "objects.csv, events.csv, episode.json) and score its prediction of each event's goal at "
+        "lead times before it, with two baselines (the candidate nearest the last confident "
+        "sample; the most dwelled-on candidate of the last 5 s).")
     p.add_argument("episodes", nargs="+", type=Path, metavar="EPISODE", help="episode folders")
+    p.add_argument("--model", choices=MODELS, default=None,
+                   help="attention (default: soft dwell votes with two-time-scale forgetting, "
+                   "the package's fitted parameters), kalman or hmm (the per-frame exp(-d/sigma) "
+                   "likelihood smoothed), none (the last frame)")
+    p.add_argument("--filter", choices=MODELS[1:], default=None, help="same as --model")
+    p.add_argument("--params", type=Path, default=None, metavar="JSON",
+                   help=f"attention: a parameter file (default: {PARAMS_FILE.name} in the package)")
     p.add_argument("--sigma", type=float, default=None,
-                   help="σ of the likelihood in the episodes' units (default: episode.json's, "
-                   "else per unit: " + ", ".join(f"{u} {s:.3g}" for u, s in DEFAULT_SIGMA.items())
-                   + ")")
+                   help="sigma in the episodes' units (default: attention's fitted one; else "
+                   "episode.json's, else per unit: "
+                   + ", ".join(f"{u} {s:.3g}" for u, s in DEFAULT_SIGMA.items()) + ")")
     p.add_argument("--sigma-deg", type=float, default=None,
-                   help="σ in degrees, converted to pixels with --intrinsics (px episodes only)")
+                   help="sigma in degrees, converted to pixels with --intrinsics (px episodes only)")
     p.add_argument("--intrinsics", type=float, nargs=4, metavar=("FX", "FY", "CX", "CY"),
                    default=None, help="world camera intrinsics for --sigma-deg (default: Pupil "
                    "Core's 1280x720 world camera)")
-    p.add_argument("--filter", choices=FILTERS, default="hmm",
-                   help="smoothing (default: %(default)s; none: the last frame)")
     p.add_argument("--q", type=float, default=None, help="kalman: process noise rate [1/s]")
     p.add_argument("--r", type=float, default=None, help="kalman: measurement noise density [s]")
     p.add_argument("--hazard-rate", type=float, default=None, help="hmm: goal switch rate [1/s]")
@@ -60,9 +73,23 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--leads", type=_leads, default=list(DEFAULT_LEADS),
                    help="comma-separated lead times [s] (default: 0,0.25,0.5,1,2)")
     p.add_argument("--fit", action="store_true",
-                   help="fit σ (and the filter's time constant or hazard rate) by maximum "
-                   "likelihood on these episodes, then score with the fitted values")
+                   help="fit the model's parameters by maximum likelihood on these episodes, then "
+                   "score with them (in-sample)")
+    p.add_argument("--cv", choices=("participants",), default=None,
+                   help="leave one participant out: fit on the others, score the one left out "
+                   "(participant from episode.json, else one per episode)")
+    p.add_argument("--iterations", type=int, default=300, metavar="N",
+                   help="Nelder-Mead iterations per fit (default: %(default)s)")
+    p.add_argument("--save-params", type=Path, default=None, metavar="JSON",
+                   help="with --fit and --model attention: write the fitted parameter file")
+    p.add_argument("--bootstrap", type=int, default=2000, metavar="N",
+                   help="bootstrap draws over participants for the 95%% intervals "
+                   "(default: %(default)s)")
     p.add_argument("--json", type=Path, default=None, metavar="PATH", help="write the report here")
+    p.add_argument("--per-event", type=Path, default=None, metavar="CSV",
+                   help="write episode, event, lead, true, predicted, p_true per query")
+    p.add_argument("--plots", type=Path, default=None, metavar="DIR",
+                   help="write accuracy_vs_lead.png and reliability.png here")
     p.set_defaults(run=run)
     return p
 
@@ -86,55 +113,173 @@ def _sigma_for(args: argparse.Namespace, episode: Episode) -> float:
     return episode.sigma if episode.sigma is not None else DEFAULT_SIGMA[episode.units]
 
 
-def _print_table(report: dict, sigma_text: str, filter_text: str) -> None:
-    print(f"{report['events']} events; sigma {sigma_text}; filter {filter_text}")
-    print(f"{'lead [s]':>8}  {'accuracy':>8}  {'mean log p':>10}  {'chance':>6}  {'nearest':>7}")
-    for key in report["accuracy"]:
-        def fmt(v: float | None, width: int, digits: int = 3) -> str:
-            return f"{'-':>{width}}" if v is None else f"{v:>{width}.{digits}f}"
-        print(f"{key:>8}  {fmt(report['accuracy'][key], 8)}  "
-              f"{fmt(report['mean_log_p_true'][key], 10)}  {fmt(report['chance'][key], 6)}  "
-              f"{fmt(report['baselines']['last_gaze_nearest'][key], 7)}")
+def _start_params(args: argparse.Namespace, model: str, unit: str) -> dict:
+    params = model_params(model, unit)
+    if model == "attention":
+        if args.params is not None:
+            from drake_sa.gaze.attention import load_params
+            try:
+                loaded, record = load_params(args.params)
+            except (OSError, ValueError, KeyError, TypeError) as e:
+                raise ReplayError(f"--params {args.params}: {e}") from None
+            scale = DEFAULT_SIGMA[unit] / DEFAULT_SIGMA[record.get("units", "cm")]
+            params.update({k: v for k, v in vars(loaded).items() if k != "max_vote_s"})
+            params["sigma"] = loaded.sigma * scale
+        if args.sigma is not None or args.sigma_deg is not None:
+            params["sigma"] = None
+    else:
+        params["sigma"] = None                     # each episode's (see _sigma_for)
+    for key, value in (("q", args.q), ("r", args.r), ("hazard_rate", args.hazard_rate),
+                       ("likelihood_weight", args.likelihood_weight), ("floor", args.floor)):
+        if value is not None:
+            if key not in params:
+                raise ReplayError(f"--{key.replace('_', '-')} is not an option of --model {model}")
+            if not (np.isfinite(value) and value >= 0):
+                raise ReplayError(f"--{key.replace('_', '-')} must be >= 0, got {value}")
+            params[key] = value
+    return params
+
+
+def _fmt(v: float | None, width: int, digits: int = 3) -> str:
+    return f"{'-':>{width}}" if v is None or not np.isfinite(v) else f"{v:>{width}.{digits}f}"
+
+
+def _print_table(report: dict, model: str, header: str) -> None:
+    print(header)
+    names = [model] + list(BASELINES)
+    print(f"{'lead [s]':>8}  {'chance':>6}  " + "  ".join(f"{n[:17]:>17} acc / log p" for n in names))
+    for key in report["chance"]:
+        cells = []
+        for n in names:
+            m = report["models"][n]
+            cells.append(f"{_fmt(m['accuracy'][key], 11)} / {_fmt(m['mean_log_p_true'][key], 5, 2)}")
+        print(f"{key:>8}  {_fmt(report['chance'][key], 6)}  " + "  ".join(cells))
+    m = report["models"][model]
+    ci = ", ".join(f"{k}: {_fmt(a[0], 0)}-{_fmt(a[1], 0)}" for k, a in m["accuracy_ci"].items()
+                   if a[0] is not None and np.isfinite(a[0]))
+    if ci:
+        print(f"{model} accuracy, 95% interval over participants: {ci}")
+    print(f"{model} ECE per lead: " + ", ".join(f"{k} {v:.3f}" for k, v in m["ece"].items()))
+
+
+def _plots(folder: Path, report: dict, model: str) -> None:
+    from drake_sa.evaluation.plots import errorbar_chart
+    folder.mkdir(parents=True, exist_ok=True)
+    leads = np.array(report["leads_s"])
+    series = {}
+    for name, m in report["models"].items():
+        est = np.array([m["accuracy"][k] for k in m["accuracy"]])
+        ci = np.array([[np.nan if v is None else v for v in m["accuracy_ci"][k]]
+                       for k in m["accuracy"]])
+        series[name] = (est, np.where(np.isfinite(ci[:, 0]), ci[:, 0], est),
+                        np.where(np.isfinite(ci[:, 1]), ci[:, 1], est))
+    chance = np.array(list(report["chance"].values()))
+    series["chance"] = (chance, chance, chance)
+    errorbar_chart(leads, series, title="Goal accuracy before the event (95% over participants)",
+                   xlabel="lead before the event [s]", ylabel="accuracy",
+                   path=folder / "accuracy_vs_lead.png")
+    # one x for every series: each lead's accuracy per bin, at the bin centres
+    diagonal = np.linspace(0.05, 0.95, 10)
+    rel = {}
+    for key, bins in report["models"][model]["reliability"].items():
+        acc = np.array([np.nan if v is None else v for v in bins["accuracy"]])
+        rel[f"lead {key} s"] = (acc, acc, acc)
+    rel["perfect"] = (diagonal, diagonal, diagonal)
+    errorbar_chart(diagonal, rel, title=f"Reliability of {model}: accuracy per top-probability bin",
+                   xlabel="top probability (bin centre)", ylabel="accuracy",
+                   zero_line=False, path=folder / "reliability.png")
 
 
 def run(args: argparse.Namespace) -> int:
-    """The ``replay`` subcommand: reads, (fits,) scores, prints the table, writes --json."""
+    """The ``replay`` subcommand: reads, (fits or cross-validates,) scores, prints, writes."""
+    if args.model is not None and args.filter is not None and args.model != args.filter:
+        raise ReplayError(f"--model {args.model} and --filter {args.filter} disagree")
+    model = args.model or args.filter or "attention"
+    if args.cv and args.fit:
+        raise ReplayError("--cv fits every fold itself; drop --fit")
+    if args.bootstrap < 1:
+        raise ReplayError(f"--bootstrap must be >= 1, got {args.bootstrap}")
+    started = time.perf_counter()
     episodes = [read_episode(path) for path in args.episodes]
-    units = {ep.units for ep in episodes}
-    try:
-        goal_filter = make_filter(args.filter, q=args.q, r=args.r, hazard_rate=args.hazard_rate,
-                                  likelihood_weight=args.likelihood_weight, floor=args.floor) \
-            if args.filter != "none" else LastFrameFilter()
-        if args.filter == "kalman" and any(v is not None for v in (args.hazard_rate,
-                                                                   args.likelihood_weight, args.floor)):
-            raise ValueError("--hazard-rate, --likelihood-weight and --floor are hmm options")
-    except (TypeError, ValueError) as e:
-        raise ReplayError(f"--filter {args.filter}: {e}") from None
+    units = sorted({ep.units for ep in episodes})
+    if (args.fit or args.cv) and len(units) > 1:
+        raise ReplayError(f"--fit and --cv need episodes in one unit, got {', '.join(units)}")
     sigmas = [_sigma_for(args, ep) for ep in episodes]
-    report: dict
+    prep = prepare(episodes, args.leads, args.min_confidence, sigmas)
+    params = _start_params(args, model, units[0])
+    if params.get("sigma") is None and (args.fit or args.cv):
+        params["sigma"] = float(np.exp(np.mean(np.log(sigmas))))
+    report_extra: dict = {}
+    if args.cv:
+        predictions, folds = cross_validate(prep, model, params, args.iterations)
+        report_extra["cv"] = {"by": "participants", "folds": folds,
+                              "spread": _spread([f["params"] for f in folds])}
+    else:
+        if args.fit:
+            params, log_lik = fit_model(prep, model, params, iterations=args.iterations)
+            report_extra["fit"] = {**params, "sum_log_p_true": log_lik}
+        predictions = {model: predict(prep, model, params)}
+        for name in BASELINES:
+            scale = fit_baseline(prep, name)
+            predictions[name] = predict_baseline(prep, name, scale)
+            report_extra.setdefault("baseline_params", {})[name] = scale
+    report = report_for(prep, predictions, draws=args.bootstrap)
+    report.update(report_extra)
+    report["model"] = model
+    report["params"] = params
+    report["sigma"] = {ep.name or str(path): s for ep, s, path in zip(episodes, sigmas,
+                                                                      args.episodes)}
+    report["units"] = units
+    report["seconds"] = time.perf_counter() - started
+    # the pre-existing flat keys, for the scored model and the nearest baseline
+    main = report["models"][model]
+    report["accuracy"], report["mean_log_p_true"] = main["accuracy"], main["mean_log_p_true"]
+    report["baselines"] = {n: report["models"][n]["accuracy"] for n in BASELINES}
     if args.fit:
-        if len(units) > 1:
-            raise ReplayError(f"--fit needs episodes in one unit, got {', '.join(sorted(units))}")
-        sigma, goal_filter, log_lik = fit(episodes, args.filter, goal_filter,
-                                          float(np.exp(np.mean(np.log(sigmas)))), args.leads,
-                                          args.min_confidence)
-        sigmas = [sigma] * len(episodes)
-    scores = [score_episode(ep, s, goal_filter, args.leads, args.min_confidence)
-              for ep, s in zip(episodes, sigmas)]
-    report = summarize(scores, args.leads)
-    report["sigma"] = {ep.name or str(path): s for ep, s, path in zip(episodes, sigmas, args.episodes)}
-    report["units"] = sorted(units)
-    report["filter"] = {"kind": args.filter, **filter_params(goal_filter)}
-    if args.fit:
-        report["fit"] = {"sigma": sigmas[0], "units": next(iter(units)),
-                         "filter": report["filter"], "sum_log_p_true": log_lik}
-    sigma_text = ", ".join(sorted({f"{s:.4g}" for s in sigmas})) + " " + "/".join(sorted(units))
-    filter_text = args.filter + "".join(f" {k}={v:.4g}" for k, v in filter_params(goal_filter).items())
-    if args.fit:
-        print(f"fitted by maximum likelihood on {len(episodes)} episode(s): sigma {sigmas[0]:.4g} "
-              f"{next(iter(units))}; " + filter_text)
-    _print_table(report, sigma_text, filter_text)
+        print(f"fitted by maximum likelihood on {len(episodes)} episode(s): "
+              + ", ".join(f"{k} {v:.4g}" for k, v in params.items() if isinstance(v, float)))
+    how = "leave-one-participant-out" if args.cv else ("fitted in-sample" if args.fit else
+                                                        "given parameters")
+    _print_table(report, model, f"{report['events']} events, {report['participants']} "
+                 f"participant(s); model {model} ({how}); {', '.join(units)}")
+    if args.save_params is not None:
+        _save_params(args, model, params, report)
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(report, indent=2) + "\n")
+    if args.per_event is not None:
+        args.per_event.parent.mkdir(parents=True, exist_ok=True)
+        with args.per_event.open("w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(["episode", "event", "lead", "true", "predicted", "p_true"])
+            w.writerows(per_event_rows(prep, [ep.objects for ep in episodes],
+                                       predictions[model]))
+    if args.plots is not None:
+        _plots(args.plots, report, model)
     return 0
+
+
+def _spread(fold_params: list[dict]) -> dict:
+    keys = [k for k, v in fold_params[0].items() if isinstance(v, float)]
+    out = {}
+    for k in keys:
+        values = np.array([p[k] for p in fold_params])
+        out[k] = {"mean": float(values.mean()), "sd": float(values.std(ddof=1)) if values.size > 1
+                  else 0.0, "min": float(values.min()), "max": float(values.max())}
+    return out
+
+
+def _save_params(args: argparse.Namespace, model: str, params: dict, report: dict) -> None:
+    if model != "attention" or not args.fit:
+        raise ReplayError("--save-params needs --fit and --model attention")
+    record = {"params": {k: params[k] for k in ("sigma", "elsewhere_ratio", "tau_fast_s",
+                                                 "tau_slow_s", "kappa_slow", "alpha_s")},
+              "units": params["units"], "fitted_on": {
+                  "episodes": len(args.episodes), "events": report["events"],
+                  "participants": report["participants"]},
+              "command": "drake-sa import gaipat GAIPAT --out EPISODES && drake-sa replay "
+                         "EPISODES/* --model attention --fit --save-params JSON",
+              "date": time.strftime("%Y-%m-%d")}
+    record["params"]["max_vote_s"] = 0.1
+    args.save_params.parent.mkdir(parents=True, exist_ok=True)
+    args.save_params.write_text(json.dumps(record, indent=2) + "\n")

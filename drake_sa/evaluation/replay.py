@@ -21,12 +21,13 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
 from drake_sa.autonomy.belief import normalize_log
 from drake_sa.trackers.episodes import Episode
+from drake_sa.gaze.attention import AttentionFilter, AttentionParams, AttentionState, default_params
 from drake_sa.gaze.filters import HmmGoalFilter, KalmanGoalFilter, run_filter
 from drake_sa.trackers.pupil import DEFAULT_MIN_CONFIDENCE
 from drake_sa.gaze.likelihood import (DEFAULT_SIGMA_DEG,
@@ -257,3 +258,470 @@ def filter_params(goal_filter: GoalFilter) -> dict[str, float]:
     if isinstance(goal_filter, KalmanGoalFilter):
         out["time_constant"] = goal_filter.time_constant
     return out
+
+
+# ---------------------------------------------------------------------------------------------
+# The vectorised engine: every episode at once (scoring, baselines, fitting, cross-validation)
+# ---------------------------------------------------------------------------------------------
+
+MODELS = ("attention", "kalman", "hmm", "none")
+BASELINES = ("last_gaze_nearest", "most_dwelled")
+#: Positions for a query at t_q are looked up at t_q − LOOKUP_EPS_S: an object grasped at t is
+#: "in the hand" (unknown) from t on, so at lead 0 it must be seen where it was just before.
+LOOKUP_EPS_S = 1e-6
+#: most_dwelled: the window [s], the radius in σ of the unit's default, the prior dwell [s].
+DWELL_WINDOW_S = 5.0
+DWELL_RADIUS_SIGMAS = 2.0
+#: Grids of the baselines' one calibration parameter each (fitted on the training events).
+NEAREST_SCALES = np.geomspace(0.5, 20.0, 41)     # × the unit's default σ
+DWELL_PRIORS_S = np.geomspace(1e-3, 3.0, 41)
+
+
+@dataclasses.dataclass(frozen=True)
+class Prepared:
+    """Episodes padded to T samples and G objects, and their Q = events × leads queries.
+
+    Per episode (E,): name, participant, units, sigma (episode.json's, else the unit's
+    default), default sigma of the unit; exists (E, G). Per sample (E, T[, G]): dist to each
+    object's centre (NaN: unknown or padding), ok (confident evidence), dt (s; the first sample
+    counts as one median interval; 0 on padding). Per query (Q,): episode, event, lead index,
+    sample (the last sample at or before t_q, −1: none), age t_q − t(sample), candidates (Q, G),
+    true (object index), near_dist (Q, G) distance from the last confident sample to each
+    candidate (inf: unknown or none), dwell (Q, G) seconds of confident samples within the dwell
+    radius of each candidate (nearest) in the last DWELL_WINDOW_S.
+    """
+
+    names: tuple[str, ...]
+    participants: tuple[str, ...]
+    units: tuple[str, ...]
+    sigma: np.ndarray
+    unit_sigma: np.ndarray
+    exists: np.ndarray
+    dist: np.ndarray
+    ok: np.ndarray
+    dt: np.ndarray
+    leads: np.ndarray
+    q_episode: np.ndarray
+    q_event: np.ndarray
+    q_lead: np.ndarray
+    q_sample: np.ndarray
+    q_age: np.ndarray
+    candidates: np.ndarray
+    true: np.ndarray
+    near_dist: np.ndarray
+    dwell: np.ndarray
+
+    @property
+    def num_queries(self) -> int:
+        """Q."""
+        return int(self.q_episode.size)
+
+
+def _sample_durations(t: np.ndarray) -> np.ndarray:
+    dt = np.diff(t, prepend=t[0]) if t.size else t.copy()
+    if t.size > 1:
+        dt[0] = float(np.median(np.diff(t)))
+    return dt
+
+
+def prepare(episodes: Sequence[Episode], leads: Sequence[float] = DEFAULT_LEADS,
+            min_confidence: float = DEFAULT_MIN_CONFIDENCE,
+            sigmas: Sequence[float] | None = None) -> Prepared:
+    """The :class:`Prepared` arrays of the episodes (σ per episode: ``sigmas``, else episode.json's,
+    else the unit's default)."""
+    leads = np.asarray(leads, dtype=float)
+    num_e = len(episodes)
+    num_t = max([ep.gaze_t.size for ep in episodes] + [1])
+    num_g = max(len(ep.objects) for ep in episodes)
+    dist = np.full((num_e, num_t, num_g), np.nan)
+    ok = np.zeros((num_e, num_t), dtype=bool)
+    dt = np.zeros((num_e, num_t))
+    exists = np.zeros((num_e, num_g), dtype=bool)
+    q: dict[str, list] = {k: [] for k in ("episode", "event", "lead", "sample", "age", "cands",
+                                          "true", "near", "dwell")}
+    for e, ep in enumerate(episodes):
+        n, g = ep.gaze_t.size, len(ep.objects)
+        exists[e, :g] = True
+        unit_sigma = DEFAULT_SIGMA[ep.units]
+        if n:
+            before, at = ep.positions_at(ep.gaze_t - LOOKUP_EPS_S), ep.positions_at(ep.gaze_t)
+            where = np.where(np.isfinite(before), before, at)   # an object's first row counts at t
+            d = np.linalg.norm(where - ep.gaze_xy[:, None, :], axis=-1)
+            dist[e, :n, :g] = d
+            confident = ((ep.gaze_confidence >= min_confidence)
+                         & np.all(np.isfinite(ep.gaze_xy), axis=1))
+            ok[e, :n] = confident & np.any(np.isfinite(d), axis=1)
+            dt[e, :n] = _sample_durations(ep.gaze_t)
+        good = np.flatnonzero((ep.gaze_confidence >= min_confidence)
+                              & np.all(np.isfinite(ep.gaze_xy), axis=1))
+        t_good = ep.gaze_t[good]
+        for k in range(ep.num_events):
+            cands = np.zeros(num_g, dtype=bool)
+            cands[ep.candidates(k)] = True
+            t_q = ep.event_t[k] - leads
+            positions = ep.positions_at(t_q - LOOKUP_EPS_S)                       # (L, g, 2)
+            for j, tq in enumerate(t_q):
+                s = int(np.searchsorted(ep.gaze_t, tq, side="right")) - 1
+                q["episode"].append(e), q["event"].append(k), q["lead"].append(j)
+                q["sample"].append(s), q["age"].append(tq - ep.gaze_t[s] if s >= 0 else 0.0)
+                q["cands"].append(cands), q["true"].append(int(ep.event_object[k]))
+                near = np.full(num_g, np.inf)
+                dwell = np.zeros(num_g)
+                last = int(np.searchsorted(t_good, tq, side="right"))
+                where = np.where(cands[:g, None], positions[j], np.nan)
+                if last > 0:
+                    d_last = np.linalg.norm(where - ep.gaze_xy[good[last - 1]], axis=-1)
+                    near[:g] = np.where(np.isfinite(d_last), d_last, np.inf)
+                    first = int(np.searchsorted(t_good, tq - DWELL_WINDOW_S, side="right"))
+                    window = good[first:last]
+                    if window.size:
+                        d_win = np.linalg.norm(where[None] - ep.gaze_xy[window][:, None], axis=-1)
+                        d_win = np.where(np.isfinite(d_win), d_win, np.inf)
+                        nearest = np.argmin(d_win, axis=1)
+                        close = d_win[np.arange(window.size), nearest] <= (
+                            DWELL_RADIUS_SIGMAS * unit_sigma)
+                        weight = np.minimum(_sample_durations(ep.gaze_t)[window], 0.1)
+                        np.add.at(dwell, nearest[close], weight[close])
+                q["near"].append(near), q["dwell"].append(dwell)
+    sig = np.array([float(s) for s in sigmas] if sigmas is not None else
+                   [ep.sigma if ep.sigma is not None else DEFAULT_SIGMA[ep.units] for ep in episodes])
+    return Prepared(
+        names=tuple(ep.name for ep in episodes), participants=tuple(ep.participant for ep in episodes),
+        units=tuple(ep.units for ep in episodes), sigma=sig,
+        unit_sigma=np.array([DEFAULT_SIGMA[ep.units] for ep in episodes]), exists=exists,
+        dist=dist, ok=ok, dt=dt, leads=leads,
+        q_episode=np.asarray(q["episode"], dtype=np.int64), q_event=np.asarray(q["event"], dtype=np.int64),
+        q_lead=np.asarray(q["lead"], dtype=np.int64), q_sample=np.asarray(q["sample"], dtype=np.int64),
+        q_age=np.asarray(q["age"], dtype=float), candidates=np.asarray(q["cands"]).reshape(-1, num_g),
+        true=np.asarray(q["true"], dtype=np.int64), near_dist=np.asarray(q["near"]).reshape(-1, num_g),
+        dwell=np.asarray(q["dwell"]).reshape(-1, num_g))
+
+
+def _frame_log_likelihood(prep: Prepared, sigma: np.ndarray) -> np.ndarray:
+    """(E, T, G) normalised −d/σ over each episode's objects (unknown: the least likely known,
+    as gaze_log_likelihood's least_visible); −inf on padding objects."""
+    u = -prep.dist / sigma[:, None, None]
+    known = np.isfinite(u)
+    stand_in = np.min(np.where(known, u, np.inf), axis=-1, keepdims=True)
+    u = np.where(known, u, np.where(np.isfinite(stand_in), stand_in, 0.0))
+    u = np.where(prep.exists[:, None, :], u, -np.inf)
+    peak = np.max(u, axis=-1, keepdims=True)
+    return u - peak - np.log(np.sum(np.exp(u - peak), axis=-1, keepdims=True))
+
+
+def _run_kalman(prep: Prepared, sigma: np.ndarray, f: KalmanGoalFilter) -> np.ndarray:
+    """KalmanGoalFilter over every episode at once: distributions (E, T, G)."""
+    y = np.exp(_frame_log_likelihood(prep, sigma))
+    count = prep.exists.sum(axis=1, keepdims=True)
+    mean = prep.exists / count
+    p0 = math.sqrt(f.q * f.r) if f.initial_variance is None else f.initial_variance
+    var = np.full(prep.exists.shape[0], p0)
+    out = np.empty(prep.dist.shape)
+    for k in range(prep.dist.shape[1]):
+        dt = prep.dt[:, k]
+        var = var + f.q * dt
+        update = prep.ok[:, k] & (dt > 0.0)
+        gain = np.where(update, var / (var + f.r / np.where(dt > 0.0, dt, 1.0)), 0.0)
+        mean = mean + gain[:, None] * (y[:, k] - mean)
+        var = (1.0 - gain) * var
+        clipped = np.where(prep.exists, np.maximum(mean, f.epsilon), 0.0)
+        out[:, k] = clipped / clipped.sum(axis=1, keepdims=True)
+    return out
+
+
+def _run_hmm(prep: Prepared, sigma: np.ndarray, f: HmmGoalFilter) -> np.ndarray:
+    """HmmGoalFilter over every episode at once: distributions (E, T, G)."""
+    log_lik = _frame_log_likelihood(prep, sigma)
+    count = prep.exists.sum(axis=1, keepdims=True)
+    b = prep.exists / count
+    out = np.empty(prep.dist.shape)
+    for k in range(prep.dist.shape[1]):
+        keep = np.exp(-f.hazard_rate * prep.dt[:, k])[:, None]
+        b = keep * b + (1.0 - keep) * prep.exists / count
+        exponent = f.likelihood_weight * prep.dt[:, k]
+        update = prep.ok[:, k] & (exponent > 0.0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            log_b = np.log(b) + np.where(update, exponent, 0.0)[:, None] * np.where(
+                prep.exists, log_lik[:, k], 0.0)
+        log_b = np.where(prep.exists, log_b, -np.inf)
+        peak = np.max(log_b, axis=1, keepdims=True)
+        b = np.exp(log_b - peak)
+        b = b / b.sum(axis=1, keepdims=True)
+        if f.floor > 0.0:
+            above = np.where(prep.exists, np.maximum(b - f.floor, 0.0), 0.0)
+            total = above.sum(axis=1, keepdims=True)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                floored = f.floor + (1.0 - count * f.floor) * above / total
+            b = np.where(prep.exists, np.where(total > 0.0, floored, 1.0 / count), 0.0)
+        out[:, k] = b
+    return out
+
+
+def _run_last_frame(prep: Prepared, sigma: np.ndarray) -> np.ndarray:
+    """The last frame with evidence (uniform before any): (E, T, G)."""
+    p = np.exp(_frame_log_likelihood(prep, sigma))
+    out = np.empty(prep.dist.shape)
+    state = prep.exists / prep.exists.sum(axis=1, keepdims=True)
+    for k in range(prep.dist.shape[1]):
+        state = np.where(prep.ok[:, k, None], p[:, k], state)
+        out[:, k] = state
+    return out
+
+
+def _run_attention(prep: Prepared, params: AttentionParams, sigma: np.ndarray) -> np.ndarray:
+    """AttentionFilter over every episode at once, decayed to each query time: n (Q, G)."""
+    p = dataclasses.replace(params, sigma=1.0)
+    filt = AttentionFilter(p)
+    scaled = prep.dist / sigma[:, None, None]
+    weighted = filt.weighted_votes(scaled, prep.dt, prep.ok)      # every frame's votes at once
+    state = filt.initial_state(prep.exists.shape)
+    fast = np.empty(prep.dist.shape)
+    slow = np.empty(prep.dist.shape)
+    keep_fast = np.exp(-prep.dt / p.tau_fast_s)
+    keep_slow = np.exp(-prep.dt / p.tau_slow_s)
+    for k in range(prep.dist.shape[1]):   # accumulate(), with the decay factors precomputed
+        state = AttentionState(state.fast * keep_fast[:, k, None] + weighted[:, k],
+                               state.slow * keep_slow[:, k, None] + weighted[:, k])
+        fast[:, k], slow[:, k] = state.fast, state.slow
+    e, s = prep.q_episode, np.maximum(prep.q_sample, 0)
+    none = (prep.q_sample < 0)[:, None]
+    q_state = AttentionState(np.where(none, 0.0, fast[e, s]), np.where(none, 0.0, slow[e, s]))
+    return filt.dwell(filt.decay(q_state, prep.q_age))
+
+
+def _restrict(prep: Prepared, p: np.ndarray) -> np.ndarray:
+    """Probabilities (Q, G) renormalised over each query's candidates (uniform if no mass)."""
+    p = np.where(prep.candidates, np.maximum(p, 0.0), 0.0)
+    total = p.sum(axis=1, keepdims=True)
+    uniform = prep.candidates / prep.candidates.sum(axis=1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(total > 0.0, p / total, uniform)
+
+
+def predict(prep: Prepared, model: str, params: Mapping) -> np.ndarray:
+    """p(goal) over the candidates (Q, G) of a model with its parameters (:func:`model_params`).
+
+    ``params["sigma"]`` scales with each episode's unit: σ_e = params["sigma"] · (unit default
+    of episode e) / (unit default of params["units"]); None: each episode's own σ (prepare's).
+    """
+    if params.get("sigma") is None:
+        sigma = prep.sigma
+    else:
+        sigma = float(params["sigma"]) * prep.unit_sigma / DEFAULT_SIGMA[params.get("units", "cm")]
+    if model == "attention":
+        fields = {k: float(params[k]) for k in ("elsewhere_ratio", "tau_fast_s", "tau_slow_s",
+                                                 "kappa_slow", "alpha_s")}
+        n = _run_attention(prep, AttentionParams(sigma=1.0, **fields), sigma)
+        return _restrict(prep, n + fields["alpha_s"])
+    if model == "kalman":
+        f = KalmanGoalFilter(q=float(params["q"]), r=float(params.get("r", 0.003)))
+        dists = _run_kalman(prep, sigma, f)
+    elif model == "hmm":
+        f = HmmGoalFilter(hazard_rate=float(params["hazard_rate"]),
+                          likelihood_weight=float(params.get("likelihood_weight", 1.0)),
+                          floor=float(params.get("floor", 0.01)))
+        dists = _run_hmm(prep, sigma, f)
+    elif model == "none":
+        dists = _run_last_frame(prep, sigma)
+    else:
+        raise ValueError(f"unknown model {model!r}; expected one of {MODELS}")
+    e, s = prep.q_episode, np.maximum(prep.q_sample, 0)
+    p = np.where((prep.q_sample < 0)[:, None], 1.0, dists[e, s])
+    return _restrict(prep, p)
+
+
+def predict_baseline(prep: Prepared, name: str, scale: float) -> np.ndarray:
+    """A baseline's p(goal) (Q, G): last_gaze_nearest, softmax(−d/(scale·σ_unit)) of the
+    distance from the last confident sample (uniform without one); most_dwelled,
+    (dwell + scale)/Σ(dwell + scale) over the candidates."""
+    if name == "last_gaze_nearest":
+        d = prep.near_dist / (scale * prep.unit_sigma[prep.q_episode])[:, None]
+        finite = np.isfinite(d) & prep.candidates
+        worst = np.max(np.where(finite, d, -np.inf), axis=1, keepdims=True)
+        d = np.where(finite, d, np.where(np.isfinite(worst), worst, 0.0))
+        u = np.where(prep.candidates, -(d - np.min(d, axis=1, keepdims=True)), -np.inf)
+        return _restrict(prep, np.exp(u))
+    if name == "most_dwelled":
+        return _restrict(prep, prep.dwell + scale)
+    raise ValueError(f"unknown baseline {name!r}; expected one of {BASELINES}")
+
+
+def query_scores(prep: Prepared, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(credit of the argmax (Q,), log p of the true goal (Q,)); a k-way tie at the top that
+    includes the goal earns 1/k."""
+    masked = np.where(prep.candidates, p, -np.inf)
+    best = np.isclose(masked, np.max(masked, axis=1, keepdims=True), rtol=1e-9, atol=1e-12)
+    rows = np.arange(prep.num_queries)
+    credit = best[rows, prep.true] / best.sum(axis=1)
+    with np.errstate(divide="ignore"):
+        return credit.astype(float), np.log(p[rows, prep.true])
+
+
+# Parameters and fitting ----------------------------------------------------------------------
+
+def model_params(model: str, units: str = "cm") -> dict[str, float | str]:
+    """A model's starting parameters: attention, the package's fitted ones (σ in cm, scaled to
+    ``units``); the others, their filters' defaults with the unit's default σ."""
+    if model == "attention":
+        p = default_params()
+        out: dict = {k: v for k, v in dataclasses.asdict(p).items() if k != "max_vote_s"}
+        out["sigma"] = p.sigma * DEFAULT_SIGMA[units] / DEFAULT_SIGMA["cm"]
+    elif model == "kalman":
+        f = KalmanGoalFilter()
+        out = {"sigma": DEFAULT_SIGMA[units], "q": f.q, "r": f.r}
+    elif model == "hmm":
+        f = HmmGoalFilter()
+        out = {"sigma": DEFAULT_SIGMA[units], "hazard_rate": f.hazard_rate,
+               "likelihood_weight": f.likelihood_weight, "floor": f.floor}
+    elif model == "none":
+        out = {"sigma": DEFAULT_SIGMA[units]}
+    else:
+        raise ValueError(f"unknown model {model!r}; expected one of {MODELS}")
+    out["units"] = units
+    return out
+
+
+#: The parameters each model's fit moves (in logs); the others stay as given.
+FIT_KEYS = {"attention": ("sigma", "elsewhere_ratio", "tau_fast_s", "tau_slow_s", "kappa_slow",
+                          "alpha_s"),
+            "kalman": ("sigma", "q"), "hmm": ("sigma", "hazard_rate"), "none": ("sigma",)}
+
+
+def fit_model(prep: Prepared, model: str, start: Mapping, train: np.ndarray | None = None,
+              iterations: int = 300) -> tuple[dict, float]:
+    """Maximum likelihood: the parameters maximising Σ log p_true over the ``train`` queries
+    (bool (Q,), default all), by Nelder–Mead in log parameters from ``start``; (params, Σ)."""
+    train = np.ones(prep.num_queries, dtype=bool) if train is None else train
+    keys = FIT_KEYS[model]
+
+    def unpack(x: np.ndarray) -> dict:
+        return {**start, **{k: math.exp(v) for k, v in zip(keys, x)}}
+
+    def loss(x: np.ndarray) -> float:
+        if np.any(np.abs(x) > 30):
+            return math.inf
+        _, log_p = query_scores(prep, predict(prep, model, unpack(x)))
+        value = -float(np.sum(log_p[train]))
+        return value if np.isfinite(value) else math.inf
+
+    x, value = nelder_mead(loss, np.log([float(start[k]) for k in keys]), step=0.3,
+                           iterations=iterations, tol=1e-6)
+    return unpack(x), -value
+
+
+def fit_baseline(prep: Prepared, name: str, train: np.ndarray | None = None) -> float:
+    """The baseline's calibration parameter maximising Σ log p_true over ``train`` (a grid)."""
+    train = np.ones(prep.num_queries, dtype=bool) if train is None else train
+    grid = NEAREST_SCALES if name == "last_gaze_nearest" else DWELL_PRIORS_S
+    totals = [float(np.sum(query_scores(prep, predict_baseline(prep, name, s))[1][train]))
+              for s in grid]
+    return float(grid[int(np.argmax(totals))])
+
+
+# Cross-validation, intervals, calibration ----------------------------------------------------
+
+def participant_folds(prep: Prepared) -> list[tuple[str, np.ndarray]]:
+    """Leave one participant out: per participant (sorted), the mask (Q,) of its queries."""
+    ids = np.array(prep.participants)[prep.q_episode]
+    return [(pid, ids == pid) for pid in sorted(set(prep.participants))]
+
+
+def cross_validate(prep: Prepared, model: str, start: Mapping, iterations: int = 300,
+                   ) -> tuple[dict[str, np.ndarray], list[dict]]:
+    """Leave-one-participant-out predictions (Q, G) of the model and of each baseline, each fold
+    fitted on the other participants; and per fold {participant, model params, baseline params}."""
+    out = {name: np.zeros(prep.candidates.shape) for name in (model,) + BASELINES}
+    folds = []
+    for pid, test in participant_folds(prep):
+        params, _ = fit_model(prep, model, start, ~test, iterations)
+        out[model][test] = predict(prep, model, params)[test]
+        record = {"participant": pid, "params": params}
+        for name in BASELINES:
+            scale = fit_baseline(prep, name, ~test)
+            out[name][test] = predict_baseline(prep, name, scale)[test]
+            record[name] = scale
+        folds.append(record)
+        _log.info("fold %s: %s", pid, ", ".join(f"{k} {v:.4g}" for k, v in params.items()
+                                                 if isinstance(v, float)))
+    return out, folds
+
+
+def bootstrap_means(values: np.ndarray, groups: np.ndarray, draws: int = 2000, seed: int = 0,
+                    level: float = 0.95) -> tuple[float, float, float]:
+    """(mean, lower, upper): the pooled mean of ``values`` (n,) and its percentile interval when
+    whole groups (participants) are resampled with replacement. One group: the interval is NaN."""
+    values = np.asarray(values, dtype=float)
+    ids, index = np.unique(groups, return_inverse=True)
+    sums = np.bincount(index, weights=values, minlength=ids.size)
+    counts = np.bincount(index, minlength=ids.size).astype(float)
+    mean = float(sums.sum() / counts.sum())
+    if ids.size < 2:
+        return mean, math.nan, math.nan
+    rng = np.random.default_rng(seed)
+    picks = rng.integers(ids.size, size=(draws, ids.size))
+    weight = np.stack([np.bincount(row, minlength=ids.size) for row in picks])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        stats = (weight @ sums) / (weight @ counts)
+    lo, hi = np.nanpercentile(stats, [50 * (1 - level), 50 * (1 + level)])
+    return mean, float(lo), float(hi)
+
+
+def reliability(p: np.ndarray, credit: np.ndarray, bins: int = 10,
+                ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+    """Expected calibration error of the top probability, and per equal-width bin of it: the
+    mean top probability, the accuracy (argmax credit) and the count (NaN for an empty bin)."""
+    top = np.max(p, axis=1)
+    which = np.minimum((top * bins).astype(int), bins - 1)
+    counts = np.bincount(which, minlength=bins).astype(float)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        confidence = np.bincount(which, weights=top, minlength=bins) / counts
+        accuracy = np.bincount(which, weights=credit, minlength=bins) / counts
+    gap = np.where(counts > 0, np.abs(accuracy - confidence), 0.0)
+    ece = float(np.sum(counts * gap) / max(counts.sum(), 1.0))
+    return ece, confidence, accuracy, counts
+
+
+def report_for(prep: Prepared, predictions: Mapping[str, np.ndarray], draws: int = 2000,
+               seed: int = 0) -> dict:
+    """Per model and lead: accuracy and mean log p_true with bootstrap intervals over
+    participants, ECE and the reliability bins; and chance per lead."""
+    groups = np.array(prep.participants)[prep.q_episode]
+    chance = 1.0 / prep.candidates.sum(axis=1)
+    out: dict = {"events": int(np.sum(prep.q_lead == 0)), "leads_s": [float(v) for v in prep.leads],
+                 "participants": len(set(prep.participants)),
+                 "chance": {_lead_key(L): float(chance[prep.q_lead == j].mean())
+                            for j, L in enumerate(prep.leads)}, "models": {}}
+    for name, p in predictions.items():
+        credit, log_p = query_scores(prep, p)
+        per: dict = {"accuracy": {}, "accuracy_ci": {}, "mean_log_p_true": {},
+                     "mean_log_p_true_ci": {}, "ece": {}, "reliability": {}}
+        for j, L in enumerate(prep.leads):
+            m, key = prep.q_lead == j, _lead_key(L)
+            a = bootstrap_means(credit[m], groups[m], draws, seed)
+            lp = bootstrap_means(log_p[m], groups[m], draws, seed)
+            ece, conf, acc, counts = reliability(p[m], credit[m])
+            per["accuracy"][key], per["accuracy_ci"][key] = a[0], [a[1], a[2]]
+            per["mean_log_p_true"][key], per["mean_log_p_true_ci"][key] = lp[0], [lp[1], lp[2]]
+            per["ece"][key] = ece
+            per["reliability"][key] = {"confidence": _nan_to_none(conf),
+                                       "accuracy": _nan_to_none(acc),
+                                       "count": counts.astype(int).tolist()}
+        out["models"][name] = per
+    return out
+
+
+def _nan_to_none(values: np.ndarray) -> list:
+    return [None if not np.isfinite(v) else float(v) for v in values]
+
+
+def per_event_rows(prep: Prepared, objects: Sequence[Sequence[str]], p: np.ndarray) -> list[list]:
+    """Rows (episode, event, lead, true, predicted, p_true) of every query."""
+    credit, log_p = query_scores(prep, p)
+    best = np.argmax(np.where(prep.candidates, p, -np.inf), axis=1)
+    rows = []
+    for q in range(prep.num_queries):
+        names = objects[prep.q_episode[q]]
+        rows.append([prep.names[prep.q_episode[q]], int(prep.q_event[q]),
+                     float(prep.leads[prep.q_lead[q]]), names[prep.true[q]], names[best[q]],
+                     float(np.exp(log_p[q]))])
+    return rows

@@ -154,13 +154,13 @@ def test_cli_prints_table_and_writes_json(tmp_path, capsys):
     out = tmp_path / "report.json"
     assert run_cli([str(folder), "--json", str(out), "--sigma", "30"]) == 0
     printed = capsys.readouterr().out
-    assert "lead [s]" in printed and "accuracy" in printed and "10 events" in printed
+    assert "lead [s]" in printed and "acc / log p" in printed and "10 events" in printed
     report = json.loads(out.read_text())
     assert {"events", "leads_s", "accuracy", "mean_log_p_true", "chance", "baselines"} <= set(report)
     assert report["events"] == 10 and report["leads_s"] == list(DEFAULT_LEADS)
     for key in ("accuracy", "mean_log_p_true", "chance"):
         assert list(report[key]) == ["0", "0.25", "0.5", "1", "2"]
-    assert list(report["baselines"]) == ["last_gaze_nearest"]
+    assert list(report["baselines"]) == ["last_gaze_nearest", "most_dwelled"]
     assert report["accuracy"]["0"] == 1.0
     assert report["sigma"] == {"ep": 30.0}
 
@@ -196,7 +196,7 @@ def test_fit_with_a_filter_runs(tmp_path):
     assert run_cli([str(folder), "--fit", "--filter", "hmm", "--leads", "0,0.5",
                     "--json", str(out)]) == 0
     report = json.loads(out.read_text())
-    assert report["fit"]["sigma"] > 0 and report["fit"]["filter"]["hazard_rate"] > 0
+    assert report["fit"]["sigma"] > 0 and report["fit"]["hazard_rate"] > 0
 
 
 # ---------------------------------------------------------------------------------------------
@@ -249,3 +249,131 @@ def test_episode_from_surface_and_events_csv(tmp_path):
     scaled = episode_from_surface(gaze, {k: v * 50 for k, v in objects.items()}, events,
                                   scaled=True, units="cm")
     assert scaled.units == "cm" and scaled.gaze_xy[0].tolist() == [10.0, 40.0]
+
+
+# ---------------------------------------------------------------------------------------------
+# The vectorised engine: models, baselines, cross-validation, intervals, calibration
+# ---------------------------------------------------------------------------------------------
+
+from drake_sa.evaluation.replay import (bootstrap_means, cross_validate, fit_baseline,  # noqa: E402
+                                        model_params, predict, predict_baseline, prepare,
+                                        query_scores, reliability)
+
+
+def _with_a_grasp(seed: int = 0):
+    """The synthetic episode, with the "can" unknown from t = 3.21 s (between two samples)."""
+    ep = synthetic_episode(20.0, segments=6, seconds=1.0, seed=seed)
+    can = ep.objects.index("can")
+    rows = np.flatnonzero(ep.object_index == can)
+    object_t = np.append(ep.object_t, 3.21)
+    order = np.argsort(object_t, kind="stable")
+    return dataclasses_replace(
+        ep, object_t=object_t[order], object_index=np.append(ep.object_index, can)[order],
+        object_xy=np.vstack([ep.object_xy, [np.nan, np.nan]])[order]) if rows.size else ep
+
+
+def dataclasses_replace(ep, **changes):
+    import dataclasses
+    return dataclasses.replace(ep, **changes)
+
+
+@pytest.mark.parametrize("kind", ["kalman", "hmm", "none"])
+def test_the_vectorised_filters_equal_the_step_by_step_ones(kind):
+    episodes = [_with_a_grasp(0), synthetic_episode(20.0, segments=4, seconds=0.7, seed=5)]
+    prep = prepare(episodes, DEFAULT_LEADS, sigmas=[25.0, 25.0])
+    credit, log_p = query_scores(prep, predict(prep, kind, {**model_params(kind, "px"),
+                                                            "sigma": None}))
+    reference = [score_episode(ep, 25.0, make_filter(kind), DEFAULT_LEADS) for ep in episodes]
+    np.testing.assert_allclose(log_p, np.concatenate([r.log_p_true.ravel() for r in reference]),
+                               atol=1e-9)
+    np.testing.assert_array_equal(credit, np.concatenate([r.correct.ravel() for r in reference]))
+
+
+def test_attention_is_right_on_steady_gaze_and_sums_to_one():
+    prep = prepare([synthetic_episode(5.0, segments=12)], DEFAULT_LEADS)
+    params = {**model_params("attention", "px"), "sigma": 30.0}
+    p = predict(prep, "attention", params)
+    np.testing.assert_allclose(p.sum(axis=1), 1.0)
+    assert np.all(p[~prep.candidates] == 0.0)
+    credit, log_p = query_scores(prep, p)
+    assert credit[prep.q_lead == 0].mean() == 1.0
+    assert np.all(log_p[prep.q_lead == 0] > math.log(0.5))
+
+
+def test_the_nearest_baseline_sees_a_grasped_object_where_it_was_just_before():
+    gaze_t = np.arange(10) / 10.0
+    ep = make_episode(gaze_t, np.tile([[100.0, 100.0]], (10, 1)),
+                      {"cup": np.array([[0.0, 100.0, 100.0], [1.0, np.nan, np.nan]]),
+                       "can": np.array([300.0, 100.0])}, [(1.0, "cup")],
+                      candidates=[("cup", "can")])
+    prep = prepare([ep], [0.0])
+    credit, log_p = query_scores(prep, predict_baseline(prep, "last_gaze_nearest", 1.0))
+    assert credit.tolist() == [1.0]
+    # softmax(−d/σ) with d = 0 and 200 px, σ = the px default (35.6 px)
+    expected = -math.log(1 + math.exp(-200.0 / DEFAULT_SIGMA["px"]))
+    np.testing.assert_allclose(log_p, [expected])
+
+
+def test_most_dwelled_counts_seconds_near_each_candidate():
+    # 10 samples 0.1 s apart on the cup, 5 on the can, all within the last 5 s
+    gaze_t = np.arange(15) / 10.0
+    xy = np.array([[100.0, 100.0]] * 10 + [[300.0, 100.0]] * 5)
+    ep = make_episode(gaze_t, xy, {"cup": np.array([100.0, 100.0]),
+                                   "can": np.array([300.0, 100.0])}, [(1.5, "cup")])
+    prep = prepare([ep], [0.0])
+    np.testing.assert_allclose(prep.dwell[0], [1.0, 0.5])
+    p = predict_baseline(prep, "most_dwelled", 0.5)
+    np.testing.assert_allclose(p[0], [1.5 / 2.5, 1.0 / 2.5])
+    assert fit_baseline(prep, "most_dwelled") == pytest.approx(1e-3)   # the goal won: least prior
+
+
+def test_bootstrap_over_groups_by_hand():
+    mean, lo, hi = bootstrap_means(np.array([1.0, 1.0, 0.0, 0.0]), np.array(["a", "a", "b", "b"]))
+    assert mean == 0.5 and lo == 0.0 and hi == 1.0        # resampling {a, b}: 0, 0.5 or 1
+    mean, lo, hi = bootstrap_means(np.array([0.2, 0.4]), np.array(["a", "a"]))
+    assert mean == pytest.approx(0.3) and math.isnan(lo) and math.isnan(hi)
+
+
+def test_reliability_and_ece_by_hand():
+    p = np.array([[0.95, 0.05], [0.95, 0.05], [0.15, 0.85]])
+    ece, conf, acc, counts = reliability(p, np.array([1.0, 0.0, 1.0]))
+    assert counts[9] == 2 and counts[8] == 1 and counts.sum() == 3  # top p .95, .95 | .85
+    np.testing.assert_allclose([conf[9], acc[9], conf[8], acc[8]], [0.95, 0.5, 0.85, 1.0])
+    assert ece == pytest.approx((2 * 0.45 + 1 * 0.15) / 3)
+
+
+def _participant_episode(tmp_path, pid: str, seed: int):
+    ep = synthetic_episode(20.0, segments=8, seconds=0.6, seed=seed)
+    folder = write_episode(ep, tmp_path / f"{pid}_{seed}")
+    meta = json.loads((folder / "episode.json").read_text())
+    (folder / "episode.json").write_text(json.dumps({**meta, "participant": pid}))
+    return folder
+
+
+def test_cross_validation_leaves_each_participant_out(tmp_path):
+    folders = [_participant_episode(tmp_path, pid, s) for pid, s in
+               (("p1", 1), ("p1", 2), ("p2", 3))]
+    prep = prepare([read_episode(f) for f in folders], [0.0, 0.5])
+    predictions, folds = cross_validate(prep, "none", {"sigma": 30.0, "units": "px"},
+                                        iterations=20)
+    assert [f["participant"] for f in folds] == ["p1", "p2"]
+    for p in predictions.values():
+        np.testing.assert_allclose(p.sum(axis=1), 1.0)
+    # each fold is fitted on the other participant only: p2's σ on p1's 16 events and back
+    assert folds[0]["params"]["sigma"] != folds[1]["params"]["sigma"]
+
+
+def test_cli_cv_per_event_and_plots(tmp_path, capsys):
+    folders = [_participant_episode(tmp_path, pid, s) for pid, s in (("p1", 1), ("p2", 2))]
+    out, events = tmp_path / "r.json", tmp_path / "events.csv"
+    assert run_cli([str(f) for f in folders] + ["--model", "kalman", "--cv", "participants",
+                   "--leads", "0,1", "--json", str(out), "--per-event", str(events),
+                   "--plots", str(tmp_path / "plots"), "--bootstrap", "50"]) == 0
+    report = json.loads(out.read_text())
+    assert report["participants"] == 2 and len(report["cv"]["folds"]) == 2
+    assert set(report["models"]) == {"kalman", "last_gaze_nearest", "most_dwelled"}
+    rows = events.read_text().splitlines()
+    assert rows[0] == "episode,event,lead,true,predicted,p_true" and len(rows) == 1 + 16 * 2
+    assert (tmp_path / "plots" / "accuracy_vs_lead.png").stat().st_size > 1000
+    assert (tmp_path / "plots" / "reliability.png").stat().st_size > 1000
+    assert "leave-one-participant-out" in capsys.readouterr().out
