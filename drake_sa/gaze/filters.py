@@ -35,6 +35,9 @@ class FilterKind(Mode):
     KALMAN = "kalman"
     #: A discrete Bayes (HMM forward) filter with a goal-switch hazard (:class:`HmmGoalFilter`).
     HMM = "hmm"
+    #: Soft dwell votes forgotten at two time scales (:mod:`drake_sa.gaze.attention`), fitted on
+    #: real people's grasps.
+    ATTENTION = "attention"
 
 
 def _check_dt(dt: float) -> None:

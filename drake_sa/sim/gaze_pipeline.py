@@ -21,7 +21,8 @@ from drake_sa.humans.eye_params import params_with
 from drake_sa.sim.scenario import Scenario
 from drake_sa.sim.station import Station
 from drake_sa.gaze.systems.fiducial_localizer import FiducialLocalizer
-from drake_sa.gaze.systems.fixation_likelihood import FixationGoalLikelihood
+from drake_sa.gaze.systems.fixation_likelihood import (FixationGoalLikelihood,
+                                                      attention_sigma_deg)
 from drake_sa.gaze.systems.gaze_camera import GazeCamera
 from drake_sa.sim.systems.gaze_display import GazeDisplay
 from drake_sa.sim.systems.gaze_heatmap_recorder import GazeHeatmapRecorder
@@ -154,8 +155,11 @@ def add_gaze_pipeline(builder: DiagramBuilder, scenario: Scenario, station: Stat
     builder.Connect(source.gaze_point, gripper.GetInputPort("gaze_point"))
     builder.Connect(localizer.GetOutputPort("X_WC"), gripper.GetInputPort("X_WC"))
     builder.Connect(X_WE, gripper.GetInputPort("X_WE"))
+    # attention: its σ fitted on the table plane (cm), as an angle at a seated viewing distance
+    likelihood_sigma_deg = (attention_sigma_deg() if gaze.filter == "attention"
+                            else gaze.sigma_deg)
     likelihood = builder.AddNamedSystem("gaze_likelihood", FixationGoalLikelihood(
-        len(names), K, gaze.sigma_deg, gaze.min_confidence, gaze.filter, period=period))
+        len(names), K, likelihood_sigma_deg, gaze.min_confidence, gaze.filter, period=period))
     builder.Connect(source.gaze_point, likelihood.GetInputPort("gaze_point"))
     for port in ("object_centres", "object_visible"):
         builder.Connect(localizer.GetOutputPort(port), likelihood.GetInputPort(port))

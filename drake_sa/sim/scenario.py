@@ -190,11 +190,13 @@ class GazeConfig:
     fov_y_deg: float = 60.0
     fps: float = 30.0
     #: Scale of the likelihood exp(−dist/σ), in degrees of visual angle (our choice, about twice
-    #: Pupil's gaze accuracy of 0.6–1.5°).
+    #: Pupil's gaze accuracy of 0.6–1.5°); for kalman and hmm (attention uses its fitted σ).
     sigma_deg: float = 2.5
     #: Pupil's own tools drop samples below this confidence.
     min_confidence: float = 0.6
-    #: Smoothing over frames: "kalman" (the paper's) or "hmm" (discrete Bayes with a hazard).
+    #: Smoothing over frames: "kalman" (the paper's), "hmm" (discrete Bayes with a hazard) or
+    #: "attention" (soft dwell votes fitted on real people, drake_sa.gaze.attention; σ =
+    #: atan(σ_cm / 63 cm) of its fitted table-plane σ, about 2.3°).
     filter: str = "kalman"
     #: Gaze within this angle of the gripper tells nothing about the goal [deg].
     gripper_radius_deg: float = 3.0

@@ -17,6 +17,7 @@ from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
 from pydrake.systems.sensors import ImageRgba8U
 
 from drake_sa.gaze import fiducials as F
+from drake_sa.gaze.attention import AttentionFilter, AttentionState, default_params, votes
 from drake_sa.gaze.filters import HmmGoalFilter, KalmanGoalFilter, KalmanState
 from drake_sa.humans.eye_params import Forced, GazeLabel, GazeUserParams
 from drake_sa.humans.eye_state import GazeContext, GazeState
@@ -452,7 +453,7 @@ def test_likelihood_frame_distribution_is_the_papers_formula(kind):
                                stand_in / stand_in.sum(), rtol=1e-12)
 
 
-@pytest.mark.parametrize("kind", ["hmm", "kalman"])
+@pytest.mark.parametrize("kind", ["hmm", "kalman", "attention"])
 def test_likelihood_belief_converges_to_the_fixated_object(kind):
     dut, context = make_likelihood(kind)
     dut.GetInputPort("gaze_point").FixValue(context, [*CENTRES[2] + [3.0, -2.0], 0.95, 0.0])
@@ -479,7 +480,7 @@ BAD_FRAMES = {
 }
 
 
-@pytest.mark.parametrize("kind", ["hmm", "kalman"])
+@pytest.mark.parametrize("kind", ["hmm", "kalman", "attention"])
 @pytest.mark.parametrize("bad", BAD_FRAMES)
 def test_likelihood_bad_frames_only_predict_and_are_counted(kind, bad):
     dut, context = make_likelihood(kind)
@@ -494,7 +495,11 @@ def test_likelihood_bad_frames_only_predict_and_are_counted(kind, bad):
     dut.GetInputPort("object_centres").FixValue(context, np.asarray(centres).ravel())
     step(dut, context, 10 * H)
     goal_filter = dut.goal_filter
-    if kind == "kalman":
+    if kind == "attention":
+        s = goal_filter.decay(AttentionState(x[:4], x[4:]), H)
+        np.testing.assert_allclose(context.get_discrete_state(0).value(), np.r_[s.fast, s.slow],
+                                   rtol=1e-12)
+    elif kind == "kalman":
         s = goal_filter.step(KalmanState(x[:4], x[4:]), None, H)
         np.testing.assert_allclose(context.get_discrete_state(0).value(),
                                    np.r_[s.mean, s.variance], rtol=1e-12)
@@ -508,7 +513,7 @@ def test_likelihood_bad_frames_only_predict_and_are_counted(kind, bad):
         assert np.all(np.isfinite(value))
 
 
-@pytest.mark.parametrize("kind", ["hmm", "kalman"])
+@pytest.mark.parametrize("kind", ["hmm", "kalman", "attention"])
 @pytest.mark.parametrize("z", [1e4, 1e9, 1e308])
 def test_likelihood_far_gaze_stays_finite(kind, z):
     dut, context = make_likelihood(kind)
@@ -525,6 +530,36 @@ def test_likelihood_takes_filter_params():
     assert dut.goal_filter == KalmanGoalFilter(q=0.01, r=0.002)
     dut = FixationGoalLikelihood(3, K, filter="hmm", filter_params={"hazard_rate": 0.5})
     assert dut.goal_filter == HmmGoalFilter(hazard_rate=0.5)
+
+
+def test_attention_likelihood_runs_the_pure_filter_with_the_fitted_parameters():
+    dut, context = make_likelihood("attention")
+    fitted = default_params()
+    assert dut.goal_filter.params.sigma == pytest.approx(SIGMA_PX)
+    assert dut.goal_filter.params.tau_fast_s == fitted.tau_fast_s
+    z = CENTRES[1] + [4.0, 0.0]
+    dut.GetInputPort("gaze_point").FixValue(context, [*z, 0.9, 0.0])
+    dut.GetInputPort("robot_weight").FixValue(context, [0.25])
+    for k in range(6):
+        step(dut, context, k * H)
+    pure = AttentionFilter(dut.goal_filter.params)
+    state = pure.initial_state(4)
+    frame = 0.75 * H * votes(np.hypot(*(CENTRES - z).T), SIGMA_PX, fitted.elsewhere_ratio)
+    for _ in range(6):
+        state = pure.accumulate(state, frame, H)
+    np.testing.assert_allclose(context.get_discrete_state(0).value(), np.r_[state.fast, state.slow],
+                               rtol=1e-12)
+    np.testing.assert_allclose(dut.GetOutputPort("gaze_belief").Eval(context),
+                               pure.distribution(state), rtol=1e-12)
+
+
+def test_attention_ignores_objects_out_of_view():
+    dut, context = make_likelihood("attention")
+    dut.GetInputPort("object_visible").FixValue(context, [1.0, 0.0, 1.0, 1.0])
+    dut.GetInputPort("gaze_point").FixValue(context, [*CENTRES[1], 0.9, 0.0])
+    step(dut, context, 0.0)
+    x = context.get_discrete_state(0).value()
+    assert x[1] == 0.0 and x[5] == 0.0 and np.all(x[[0, 2, 3]] > 0.0)
 
 
 # --- the three together ------------------------------------------------------------------

@@ -8,6 +8,8 @@ from collections.abc import Mapping
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
+from drake_sa.gaze.attention import (AttentionFilter, AttentionParams, AttentionState,
+                                     default_params, sigma_deg_from_cm)
 from drake_sa.gaze.filters import FilterKind, HmmGoalFilter, KalmanGoalFilter, KalmanState
 from drake_sa.trackers.pupil import DEFAULT_MIN_CONFIDENCE
 from drake_sa.gaze.likelihood import (DEFAULT_SIGMA_DEG,
@@ -52,8 +54,17 @@ class FixationGoalLikelihood(LeafSystem):
     Outputs, all finite: ``frame_distribution`` (G) is the last frame's p(g | I_t) (uniform
     when it gave no evidence); ``gaze_belief`` (G) the filter's p(g | η0→t) and
     ``log_gaze_belief`` (G) its log, for GoalBeliefEstimator's ``log_likelihood_gaze``. The
-    filter state (Kalman: the means then the variances, 2G; HMM: the belief, G) and the last
-    frame are discrete state; before the first update the belief and the frame are uniform.
+    filter state (Kalman: the means then the variances, 2G; HMM: the belief, G; attention: the
+    fast then the slow vote sums, 2G) and the last frame are discrete state; before the first
+    update the belief and the frame are uniform.
+
+    With ``filter="attention"`` (:class:`~drake_sa.gaze.attention.AttentionFilter`) the frame
+    votes instead: each visible object gets r_i = exp(−d_i/σ)/(Σ_k exp(−d_k/σ) + 1/ρ) (objects
+    out of view get no vote and do not compete), times (1 − robot_weight), so a fixation on the
+    gripper counts as "elsewhere"; the belief is (α + n_i)/Σ(α + n_k) over all G goals.
+    ``filter_params`` are :class:`~drake_sa.gaze.attention.AttentionParams` fields (default: the
+    package's fitted ones) and σ is ``sigma_deg``; :func:`attention_sigma_deg` gives the fitted
+    table-plane σ as a visual angle.
     """
 
     def __init__(self, num_goals: int, K: np.ndarray, sigma_deg: float = DEFAULT_SIGMA_DEG,
@@ -67,7 +78,7 @@ class FixationGoalLikelihood(LeafSystem):
             K: (3, 3) the world camera's intrinsics (for σ in pixels).
             sigma_deg: σ of the likelihood in degrees of visual angle.
             min_confidence: gaze samples below this tracker confidence are dropped.
-            filter: ``"kalman"`` or ``"hmm"``.
+            filter: ``"kalman"``, ``"hmm"`` or ``"attention"``.
             filter_params: keyword arguments of that filter's dataclass (its defaults if None).
             period: the update period [s], the filters' dt.
             out_of_view: how an object out of view is scored (``gaze_log_likelihood``).
@@ -77,8 +88,14 @@ class FixationGoalLikelihood(LeafSystem):
         self._G = int(num_goals)
         self._sigma_px = sigma_pixels(sigma_deg, K)
         self._min_confidence = float(min_confidence)
-        self._filter = FILTERS[filter](**dict(filter_params or {}))
         self._kalman = filter == FilterKind.KALMAN
+        self._attention = filter == FilterKind.ATTENTION
+        if self._attention:
+            fields = {k: v for k, v in vars(default_params()).items() if k != "sigma"}
+            fields.update(filter_params or {})
+            self._filter = AttentionFilter(AttentionParams(sigma=self._sigma_px, **fields))
+        else:
+            self._filter = FILTERS[filter](**dict(filter_params or {}))
         self._period = float(period)
         self._out_of_view = out_of_view
         G = self._G
@@ -89,8 +106,12 @@ class FixationGoalLikelihood(LeafSystem):
         self._robot = self.DeclareVectorInputPort("robot_weight", 1)
 
         initial = self._filter.initial_state(G)
-        x0 = (np.concatenate([initial.mean, initial.variance]) if self._kalman
-              else np.asarray(initial, dtype=float))
+        if self._kalman:
+            x0 = np.concatenate([initial.mean, initial.variance])
+        elif self._attention:
+            x0 = np.concatenate([initial.fast, initial.slow])
+        else:
+            x0 = np.asarray(initial, dtype=float)
         self._state = self.DeclareDiscreteState(x0)
         self._frame = self.DeclareDiscreteState(np.full(G, 1.0 / G))
         self._rejected = self.DeclareDiscreteState(np.zeros(1))
@@ -104,7 +125,7 @@ class FixationGoalLikelihood(LeafSystem):
         self.DeclareStateOutputPort("rejected_frames", self._rejected)
 
     @property
-    def goal_filter(self) -> KalmanGoalFilter | HmmGoalFilter:
+    def goal_filter(self) -> KalmanGoalFilter | HmmGoalFilter | AttentionFilter:
         return self._filter
 
     @property
@@ -114,10 +135,11 @@ class FixationGoalLikelihood(LeafSystem):
     def _filter_state(self, x: np.ndarray):
         if self._kalman:
             return KalmanState(x[:self._G].copy(), x[self._G:].copy())
+        if self._attention:
+            return AttentionState(x[:self._G].copy(), x[self._G:].copy())
         return x.copy()
 
-    def _observation(self, context: Context) -> np.ndarray | None:
-        """The frame's normalised log p(g | I_t), or None when it carries no evidence."""
+    def _inputs(self, context: Context) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
         gaze = np.asarray(self._gaze.Eval(context), dtype=float)
         centres = np.asarray(self._centres.Eval(context), dtype=float).reshape(self._G, 2)
         visible = np.asarray(self._visible.Eval(context), dtype=float) > 0.5
@@ -125,6 +147,23 @@ class FixationGoalLikelihood(LeafSystem):
         if self._robot.HasValue(context):
             weight = float(self._robot.Eval(context)[0])
             weight = 0.0 if math.isnan(weight) else min(max(weight, 0.0), 1.0)
+        return gaze, centres, visible, weight
+
+    def _attention_votes(self, gaze: np.ndarray, centres: np.ndarray, visible: np.ndarray,
+                         weight: float) -> np.ndarray | None:
+        """The frame's votes times its duration (G,), or None without evidence."""
+        usable = visible & np.all(np.isfinite(centres), axis=1)
+        if (not np.all(np.isfinite(gaze[:2])) or not np.isfinite(gaze[2])
+                or gaze[2] < self._min_confidence or not np.any(usable)):
+            return None
+        distance = np.where(usable, np.hypot(*(centres - gaze[:2]).T), np.nan)
+        if not np.all(np.isfinite(distance[usable])):
+            return None
+        return self._filter.weighted_votes(distance, self._period) * (1.0 - weight)
+
+    def _observation(self, context: Context) -> np.ndarray | None:
+        """The frame's normalised log p(g | I_t), or None when it carries no evidence."""
+        gaze, centres, visible, weight = self._inputs(context)
         log_p = gaze_log_likelihood(gaze[:2], centres, self._sigma_px, visible, float(gaze[2]),
                                     min_confidence=self._min_confidence, robot_weight=weight,
                                     out_of_view=self._out_of_view)
@@ -136,9 +175,18 @@ class FixationGoalLikelihood(LeafSystem):
     def _update(self, context: Context, state: DiscreteValues) -> None:
         observation = self._observation(context)
         x = context.get_discrete_state(self._state).value()
-        s = self._filter.step(self._filter_state(x), observation, self._period)
-        state.set_value(self._state, np.concatenate([s.mean, s.variance]) if self._kalman
-                        else np.asarray(s, dtype=float))
+        if self._attention:
+            votes = self._attention_votes(*self._inputs(context))
+            previous = self._filter_state(x)
+            s = (self._filter.decay(previous, self._period) if votes is None
+                 else self._filter.accumulate(previous, votes, self._period))
+            state.set_value(self._state, np.concatenate([s.fast, s.slow]))
+            if votes is None:
+                observation = None
+        else:
+            s = self._filter.step(self._filter_state(x), observation, self._period)
+            state.set_value(self._state, np.concatenate([s.mean, s.variance]) if self._kalman
+                            else np.asarray(s, dtype=float))
         if observation is None:
             state.set_value(self._frame, np.full(self._G, 1.0 / self._G))
             state.set_value(self._rejected, context.get_discrete_state(self._rejected).value()
@@ -157,3 +205,11 @@ class FixationGoalLikelihood(LeafSystem):
 
     def _calc_log_belief(self, context: Context, output: BasicVector) -> None:
         output.SetFromVector(np.log(self._belief(context)))
+
+
+def attention_sigma_deg(viewing_distance_cm: float | None = None) -> float:
+    """The fitted attention σ (cm on the table plane) as a visual angle: atan(σ_cm / D), D the
+    viewing distance (default: a seated person's, about 63 cm → 2.3° for σ = 2.56 cm)."""
+    sigma_cm = default_params().sigma
+    return (sigma_deg_from_cm(sigma_cm) if viewing_distance_cm is None
+            else sigma_deg_from_cm(sigma_cm, viewing_distance_cm))
