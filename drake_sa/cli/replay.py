@@ -80,6 +80,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    "(participant from episode.json, else one per episode)")
     p.add_argument("--iterations", type=int, default=300, metavar="N",
                    help="Nelder-Mead iterations per fit (default: %(default)s)")
+    p.add_argument("--step", type=float, default=0.3, metavar="S",
+                   help="Nelder-Mead's first step in log parameters (default: %(default)s; "
+                   "smaller when the start is already near the optimum)")
     p.add_argument("--save-params", type=Path, default=None, metavar="JSON",
                    help="with --fit and --model attention: write the fitted parameter file")
     p.add_argument("--bootstrap", type=int, default=2000, metavar="N",
@@ -211,12 +214,13 @@ def run(args: argparse.Namespace) -> int:
         params["sigma"] = float(np.exp(np.mean(np.log(sigmas))))
     report_extra: dict = {}
     if args.cv:
-        predictions, folds = cross_validate(prep, model, params, args.iterations)
+        predictions, folds = cross_validate(prep, model, params, args.iterations, args.step)
         report_extra["cv"] = {"by": "participants", "folds": folds,
                               "spread": _spread([f["params"] for f in folds])}
     else:
         if args.fit:
-            params, log_lik = fit_model(prep, model, params, iterations=args.iterations)
+            params, log_lik = fit_model(prep, model, params, iterations=args.iterations,
+                                        step=args.step)
             report_extra["fit"] = {**params, "sum_log_p_true": log_lik}
         predictions = {model: predict(prep, model, params)}
         for name in BASELINES:

@@ -29,6 +29,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                    "--realtime 1)")
     p.add_argument("--duration", type=float, default=None,
                    help="override the scenario's time limit [s]")
+    p.add_argument("--episode-out", type=Path, default=None, metavar="DIR",
+                   help="with a gaze condition: also write the trial's gaze as an episode folder "
+                   "(image px; one event, the goal at the end) for drake-sa replay")
     p.add_argument("--out", type=Path, default=None,
                    help="output folder (default: a new folder under runs/)")
     p.add_argument("--meshcat", action=argparse.BooleanOptionalAction, default=True,
@@ -74,6 +77,12 @@ def run(args: argparse.Namespace) -> int:
     except ScenarioError as e:  # found while building: say which file it came from
         raise ScenarioError(f"{args.scenario}: {e}") from None
     write_outputs(result, out, meshcat)
+    if args.episode_out is not None:
+        if result.episode is None:
+            raise ScenarioError(f"--episode-out needs a gaze condition, not {args.condition}")
+        from drake_sa.trackers.episodes import write_episode
+        write_episode(result.episode, args.episode_out)
+        print(f"Gaze episode in {args.episode_out}/")
     m = result.metrics
     outcome = (f"reached the {m['goal']} in {m['completion_time_s']:.2f} s" if m["success"]
                else f"did not reach the {m['goal']} within {scenario.duration:g} s")

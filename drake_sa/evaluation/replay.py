@@ -588,7 +588,7 @@ FIT_KEYS = {"attention": ("sigma", "elsewhere_ratio", "tau_fast_s", "tau_slow_s"
 
 
 def fit_model(prep: Prepared, model: str, start: Mapping, train: np.ndarray | None = None,
-              iterations: int = 300) -> tuple[dict, float]:
+              iterations: int = 300, step: float = 0.3) -> tuple[dict, float]:
     """Maximum likelihood: the parameters maximising Σ log p_true over the ``train`` queries
     (bool (Q,), default all), by Nelder–Mead in log parameters from ``start``; (params, Σ)."""
     train = np.ones(prep.num_queries, dtype=bool) if train is None else train
@@ -604,7 +604,7 @@ def fit_model(prep: Prepared, model: str, start: Mapping, train: np.ndarray | No
         value = -float(np.sum(log_p[train]))
         return value if np.isfinite(value) else math.inf
 
-    x, value = nelder_mead(loss, np.log([float(start[k]) for k in keys]), step=0.3,
+    x, value = nelder_mead(loss, np.log([float(start[k]) for k in keys]), step=step,
                            iterations=iterations, tol=1e-6)
     return unpack(x), -value
 
@@ -627,13 +627,15 @@ def participant_folds(prep: Prepared) -> list[tuple[str, np.ndarray]]:
 
 
 def cross_validate(prep: Prepared, model: str, start: Mapping, iterations: int = 300,
-                   ) -> tuple[dict[str, np.ndarray], list[dict]]:
+                   step: float = 0.3) -> tuple[dict[str, np.ndarray], list[dict]]:
     """Leave-one-participant-out predictions (Q, G) of the model and of each baseline, each fold
-    fitted on the other participants; and per fold {participant, model params, baseline params}."""
+    fitted on the other participants from ``start`` (Nelder–Mead's first step ``step`` in log
+    parameters; small when ``start`` is already a fit on all of them); and per fold
+    {participant, model params, baseline params}."""
     out = {name: np.zeros(prep.candidates.shape) for name in (model,) + BASELINES}
     folds = []
     for pid, test in participant_folds(prep):
-        params, _ = fit_model(prep, model, start, ~test, iterations)
+        params, _ = fit_model(prep, model, start, ~test, iterations, step)
         out[model][test] = predict(prep, model, params)[test]
         record = {"participant": pid, "params": params}
         for name in BASELINES:

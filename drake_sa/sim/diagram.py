@@ -165,6 +165,14 @@ def build_diagram(scenario: Scenario, condition: str = "teleop",
     }
     if gaze is not None:
         logs["gaze_belief"] = log("gaze_belief", gaze.gaze_belief)
+    if gaze is not None and gaze.gaze_point is not None:
+        # The likelihood's inputs at the camera's rate, for an episode export (trial.py).
+        for name in ("gaze_point", "object_centres", "object_visible"):
+            port = getattr(gaze, name)
+            sink = builder.AddNamedSystem(f"log_{name}", VectorLogSink(port.size(),
+                                                                       1.0 / scenario.gaze.fps))
+            builder.Connect(port, sink.get_input_port())
+            logs[name] = sink
     if gaze is not None and gaze.gaze_label is not None:
         sink = builder.AddNamedSystem("log_gaze_label", VectorLogSink(1, 1.0 / scenario.gaze.fps))
         builder.Connect(gaze.gaze_label, sink.get_input_port())

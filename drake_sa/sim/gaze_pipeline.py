@@ -44,6 +44,12 @@ class GazePorts:
     rejected_frames: OutputPort
     unknown_markers: OutputPort
     recorder: GazeHeatmapRecorder | None
+    #: What the likelihood sees each frame: [x_px, y_px, confidence, t], the objects' image
+    #: centres (2G) and visibility (G), and its σ in pixels (for exporting an episode).
+    gaze_point: OutputPort | None = None
+    object_centres: OutputPort | None = None
+    object_visible: OutputPort | None = None
+    sigma_px: float | None = None
 
 
 def table_top(station: Station) -> tuple[np.ndarray, np.ndarray]:
@@ -190,4 +196,6 @@ def add_gaze_pipeline(builder: DiagramBuilder, scenario: Scenario, station: Stat
                      likelihood.GetOutputPort("gaze_belief"),
                      eyes.GetOutputPort("gaze_label") if eyes is not None else None,
                      likelihood.GetOutputPort("rejected_frames"),
-                     localizer.GetOutputPort("unknown_marker_count"), recorder)
+                     localizer.GetOutputPort("unknown_marker_count"), recorder,
+                     source.gaze_point, localizer.GetOutputPort("object_centres"),
+                     localizer.GetOutputPort("object_visible"), likelihood.sigma_px)

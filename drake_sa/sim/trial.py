@@ -25,6 +25,7 @@ from drake_sa.humans.joystick import joystick_scaling
 from drake_sa.evaluation.metrics import (accuracy_at, active_fraction, at_goal, completion_time,
                               fixation_goal_share, input_integral, stabilization_time)
 from drake_sa.sim.scenario import Scenario
+from drake_sa.trackers.episodes import Episode
 
 _ARM_JOINTS = 7
 _log = logging.getLogger(__name__)
@@ -59,6 +60,8 @@ class TrialResult:
     trace: np.ndarray
     #: The heat-map video written (its suffix may differ from the one asked for), or None.
     video: Path | None = None
+    #: With gaze: the likelihood's inputs as an episode (image px), its event the final goal.
+    episode: Episode | None = None
 
 
 def run_trial(scenario: Scenario, condition: str = "teleop", meshcat: Meshcat | None = None,
@@ -171,7 +174,44 @@ def run_trial(scenario: Scenario, condition: str = "teleop", meshcat: Meshcat | 
     header, trace = _trace(logs, [g.name for g in station.goals])
     recorder = trial.gaze.recorder if trial.gaze is not None else None
     video = recorder.path if recorder is not None and recorder.frames_written else None
-    return TrialResult(metrics, header, trace, video)
+    episode = None
+    if trial.gaze is not None and "gaze_point" in logs:
+        end = outcome["success_time"] if outcome["success_time"] is not None else context.get_time()
+        episode = gaze_episode(logs, [g.name for g in station.goals], final_goal, end,
+                               trial.gaze.sigma_px, scenario.seed, condition)
+    return TrialResult(metrics, header, trace, video, episode)
+
+
+#: The logs of the likelihood's inputs, at the camera's rate (not control-tick columns).
+_FRAME_LOGS = ("gaze_label", "gaze_point", "object_centres", "object_visible")
+
+
+def gaze_episode(logs: dict, goal_names: list[str], goal: int, t_event: float, sigma_px: float,
+                 seed: int, condition: str) -> Episode:
+    """The trial's gaze as an episode in image pixels (:mod:`drake_sa.trackers.episodes`): each
+    camera frame's gaze point and confidence, each object's image centre from that frame on
+    (unknown while out of view), one event: the final goal at the end of the trial (success or
+    the time limit), every goal a candidate. σ is the likelihood's, so ``drake-sa replay
+    --model kalman`` scores the evidence the trial ran on."""
+    gaze = logs["gaze_point"].data().T
+    t = logs["gaze_point"].sample_times()
+    centres = logs["object_centres"].data().T.reshape(t.size, len(goal_names), 2)
+    visible = logs["object_visible"].data().T > 0.5
+    centres = np.where(visible[..., None], centres, np.nan)
+    g = len(goal_names)
+    object_t = np.repeat(t, g)
+    object_index = np.tile(np.arange(g), t.size)
+    keep = t <= t_event
+    return Episode(
+        gaze_t=t[keep], gaze_xy=gaze[keep, :2], gaze_confidence=gaze[keep, 2],
+        objects=tuple(goal_names), object_t=object_t[np.repeat(keep, g)],
+        object_index=object_index[np.repeat(keep, g)],
+        object_xy=centres[keep].reshape(-1, 2), event_t=np.array([t_event]),
+        event_object=np.array([goal], dtype=np.int64), event_candidates=(tuple(range(g)),),
+        units="px", sigma=float(sigma_px), name=f"{condition}_seed{seed}",
+        metadata={"source": "drake-sa simulate", "participant": f"seed{seed}",
+                  "description": f"simulated head camera gaze, condition {condition}; one event: "
+                                 "the goal at the end of the trial"})
 
 
 def _gaze_metrics(trial: TrialDiagram, context: Context, logs: dict) -> dict:
@@ -197,7 +237,7 @@ def _trace(logs: dict, goal_names: list[str]) -> tuple[list[str], np.ndarray]:
               + [f"user_{a}" for a in axes] + [f"command_{a}" for a in axes]
               + [f"p_{name}" for name in goal_names]
               + ([f"gaze_p_{name}" for name in goal_names] if "gaze_belief" in logs else []))
-    control_logs = [log for name, log in logs.items() if name != "gaze_label"]
+    control_logs = [log for name, log in logs.items() if name not in _FRAME_LOGS]
     n = min(log.sample_times().size for log in control_logs)
     columns = [logs["user"].sample_times()[:n, None], logs["ee_pose"].data().T[:n],
                logs["robot_state"].data().T[:n, :_ARM_JOINTS], logs["user"].data().T[:n],
