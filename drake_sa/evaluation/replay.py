@@ -1,19 +1,29 @@
-"""Scoring the gaze goal predictor on recorded episodes (:mod:`drake_sa.trackers.episodes`).
+"""Scoring gaze goal models on recorded episodes (:mod:`drake_sa.trackers.episodes`).
 
-For each episode the recorded gaze goes through the same per-frame likelihood as the live system
-(:func:`drake_sa.gaze.likelihood.gaze_log_likelihood`, σ in the episode's units) and the same
-smoothing (:mod:`drake_sa.gaze.filters`, or ``none``: the last frame with evidence). For every event
-(t, goal, candidates) and lead time L, the prediction is the smoothed distribution after the last
-gaze sample at or before t − L (uniform before the first), restricted to the event's candidates and
-renormalised. Scores per lead: accuracy (the share of events whose argmax is the goal; a tie among
-k maxima that includes the goal counts 1/k), the mean log p of the goal, chance (the mean of
-1/candidates) and a baseline (the candidate nearest the last confident gaze sample before t − L,
-with positions at t − L; 1/candidates when there is none).
+Two paths compute the same numbers for the Kalman, HMM and last-frame models:
 
-``--fit`` maximises Σ log p_true over all events and leads of the given episodes, in log
-parameters with a Nelder–Mead simplex in numpy: σ and, for ``kalman``, the time constant
-τ = √(r/q) (only the ratio q/r changes the output, so r stays fixed); for ``hmm``, the hazard rate
-(the likelihood weight w stays fixed, as the update depends on w/σ only).
+- :func:`score_episode`, one episode step by step through the live system's own per-frame
+  likelihood (:func:`drake_sa.gaze.likelihood.gaze_log_likelihood`) and filters
+  (:mod:`drake_sa.gaze.filters`) — the reference;
+- the vectorised engine (:func:`prepare`, :func:`predict`), every episode at once, which also
+  runs the attention model (:mod:`drake_sa.gaze.attention`), the baselines
+  (:func:`predict_baseline`: last_gaze_nearest, most_dwelled), maximum-likelihood fits
+  (:func:`fit_model`), leave-one-participant-out cross-validation (:func:`cross_validate`),
+  bootstrap intervals over participants (:func:`bootstrap_means`) and calibration
+  (:func:`reliability`). ``drake-sa replay`` uses it.
+
+For every event (t, goal, candidates) and lead L, a model's prediction is its distribution after
+the last gaze sample at or before t − L (uniform before the first; the attention model's dwell
+also decays to t − L), restricted to the event's candidates and renormalised. Object positions
+for a sample or a query at time τ are those just before τ (τ − 1 µs; an object's first row counts
+from its own time), so an object grasped at t — unknown from t on — is still where it was at
+lead 0. Scores per lead: accuracy (argmax; a k-way tie at the top that includes the goal counts
+1/k), the mean log p of the goal, chance (the mean of 1/candidates), ECE of the top probability.
+
+Fitting maximises Σ log p_true over the chosen events and all leads with a Nelder–Mead simplex in
+log parameters (numpy): σ and, for ``kalman``, q (τ = √(r/q); r stays fixed, only q/r matters);
+for ``hmm`` the hazard rate (w stays fixed: the update depends on w/σ only); for ``attention`` σ,
+ρ, τ_fast, τ_slow, κ and α.
 """
 
 from __future__ import annotations
