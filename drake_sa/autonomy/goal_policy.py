@@ -13,10 +13,15 @@ import dataclasses
 
 import numpy as np
 
-from drake_sa.autonomy.huber import (REFERENCE_PARAMS, HuberParams, evaluate_targets, goal_argmin,
-                            goal_softmin, softmin_target_weights)
+from drake_sa.autonomy.huber import (
+    REFERENCE_PARAMS,
+    HuberParams,
+    evaluate_targets,
+    goal_argmin,
+    goal_softmin,
+    softmin_target_weights,
+)
 from drake_sa.common.modes import Mode
-
 
 
 class Aggregate(Mode):

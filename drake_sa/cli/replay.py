@@ -15,10 +15,22 @@ from pathlib import Path
 import numpy as np
 
 from drake_sa.errors import ReplayError
-from drake_sa.evaluation.replay import (BASELINES, DEFAULT_LEADS, DEFAULT_SIGMA, MODELS,
-                                        PUPIL_WORLD_K, cross_validate, fit_baseline, fit_model,
-                                        model_params, per_event_rows, predict, predict_baseline,
-                                        prepare, report_for)
+from drake_sa.evaluation.replay import (
+    BASELINES,
+    DEFAULT_LEADS,
+    DEFAULT_SIGMA,
+    MODELS,
+    PUPIL_WORLD_K,
+    cross_validate,
+    fit_baseline,
+    fit_model,
+    model_params,
+    per_event_rows,
+    predict,
+    predict_baseline,
+    prepare,
+    report_for,
+)
 from drake_sa.gaze.attention import PARAMS_FILE
 from drake_sa.gaze.likelihood import sigma_pixels
 from drake_sa.trackers.episodes import Episode, read_episode

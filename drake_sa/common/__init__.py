@@ -1,1 +1,3 @@
-"""Shared by every domain: rotations and twists, pinhole camera geometry, seeded random streams, paths (numpy only)."""
+"""Shared by every domain: rotations and twists, pinhole camera geometry, seeded random streams,
+paths (numpy only).
+"""

@@ -1,1 +1,3 @@
-"""Scoring: trial metrics, statistics, plots, and replay of recorded gaze episodes (numpy + OpenCV)."""
+"""Scoring: trial metrics, statistics, plots, and replay of recorded gaze episodes (numpy +
+OpenCV).
+"""

@@ -78,7 +78,13 @@ import math
 import numpy as np
 
 from drake_sa.common.seeding import random_stream
-from drake_sa.humans.eye_params import Forced, GazeLabel, GazeUserParams, TARGETS, fixation_probabilities
+from drake_sa.humans.eye_params import (
+    TARGETS,
+    Forced,
+    GazeLabel,
+    GazeUserParams,
+    fixation_probabilities,
+)
 from drake_sa.humans.eye_state import GazeContext, GazeState
 
 

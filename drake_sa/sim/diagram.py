@@ -15,23 +15,22 @@ from pydrake.geometry import Meshcat, MeshcatVisualizer
 from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
 from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
 
-from drake_sa.sim.gaze_pipeline import GazePorts, add_gaze_pipeline
 from drake_sa.autonomy.goal_policy import TargetSet
 from drake_sa.autonomy.huber import FIX_MAGNITUDE_PARAMS, REFERENCE_PARAMS, HuberParams
-from drake_sa.humans.joystick import joystick_scaling
-from drake_sa.errors import ScenarioError
-from drake_sa.sim.conditions import Condition, UserKind
-from drake_sa.sim.scenario import Scenario, user_params
-from drake_sa.common.seeding import random_stream
-from drake_sa.sim.station import Station, build_station
 from drake_sa.autonomy.systems.assistance_controller import AssistanceController
-from drake_sa.sim.systems.belief_display import BeliefDisplay
 from drake_sa.autonomy.systems.goal_belief_estimator import GoalBeliefEstimator
 from drake_sa.autonomy.systems.goal_evaluator import GoalEvaluator
-from drake_sa.humans.systems.meshcat_joystick import MeshcatJoystick
+from drake_sa.common.seeding import random_stream
+from drake_sa.errors import ScenarioError
+from drake_sa.humans.joystick import joystick_scaling
 from drake_sa.humans.systems.joystick_input import JoystickInput
 from drake_sa.humans.systems.joystick_user_model import JoystickUserModel
-
+from drake_sa.humans.systems.meshcat_joystick import MeshcatJoystick
+from drake_sa.sim.conditions import Condition, UserKind
+from drake_sa.sim.gaze_pipeline import GazePorts, add_gaze_pipeline
+from drake_sa.sim.scenario import Scenario, user_params
+from drake_sa.sim.station import Station, build_station
+from drake_sa.sim.systems.belief_display import BeliefDisplay
 
 
 @dataclasses.dataclass

@@ -14,21 +14,25 @@ import numpy as np
 from pydrake.geometry import Box, Meshcat
 from pydrake.systems.framework import DiagramBuilder, OutputPort
 
-from drake_sa.gaze.fiducials import (load_marker_table, marker_corners_in_world,
-                                marker_poses_in_world, object_marker_map, table_marker_ids)
+from drake_sa.gaze.fiducials import (
+    load_marker_table,
+    marker_corners_in_world,
+    marker_poses_in_world,
+    object_marker_map,
+    table_marker_ids,
+)
 from drake_sa.gaze.likelihood import sigma_pixels
-from drake_sa.humans.eye_params import params_with
-from drake_sa.sim.scenario import Scenario
-from drake_sa.sim.station import Station
 from drake_sa.gaze.systems.fiducial_localizer import FiducialLocalizer
-from drake_sa.gaze.systems.fixation_likelihood import (FixationGoalLikelihood,
-                                                      attention_sigma_deg)
+from drake_sa.gaze.systems.fixation_likelihood import FixationGoalLikelihood, attention_sigma_deg
 from drake_sa.gaze.systems.gaze_camera import GazeCamera
-from drake_sa.sim.systems.gaze_display import GazeDisplay
-from drake_sa.sim.systems.gaze_heatmap_recorder import GazeHeatmapRecorder
 from drake_sa.gaze.systems.gripper_gaze_weight import GripperGazeWeight
 from drake_sa.gaze.systems.recorded_gaze import RecordedPupilGaze
+from drake_sa.humans.eye_params import params_with
 from drake_sa.humans.systems.simulated_eyes import SimulatedEyes
+from drake_sa.sim.scenario import Scenario
+from drake_sa.sim.station import Station
+from drake_sa.sim.systems.gaze_display import GazeDisplay
+from drake_sa.sim.systems.gaze_heatmap_recorder import GazeHeatmapRecorder
 
 #: Arm links whose origins stand for "the robot" when the eyes fixate the arm.
 ARM_FIXATION_LINKS = ("j2s7s300_link_3", "j2s7s300_link_4", "j2s7s300_link_5")

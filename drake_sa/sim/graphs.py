@@ -9,6 +9,7 @@ the code, so a change of wiring that is not re-rendered fails.
 from __future__ import annotations
 
 import re
+
 from pydrake.systems.framework import Diagram
 
 from drake_sa.common.paths import DEFAULT_SCENARIO

@@ -16,17 +16,16 @@ from pydrake.common.yaml import yaml_load_typed
 from pydrake.multibody.parsing import ModelDirective
 from pydrake.multibody.plant import MultibodyPlantConfig
 
-from drake_sa.common.paths import DEFAULT_SCENARIO, DIAGRAMS_DIR
-from drake_sa.errors import ScenarioError
-from drake_sa.humans.joystick_user import NoisyUserParams
 from drake_sa.autonomy.goal_policy import Aggregate
 from drake_sa.autonomy.grasps import GraspKind
 from drake_sa.common.modes import Mode
-from drake_sa.gaze.filters import FilterKind
+from drake_sa.common.paths import DEFAULT_SCENARIO, DIAGRAMS_DIR
+from drake_sa.errors import ScenarioError
 from drake_sa.gaze.fiducials import Localization
+from drake_sa.gaze.filters import FilterKind
+from drake_sa.humans.joystick_user import NoisyUserParams
 from drake_sa.sim.conditions import GazeSourceKind, UserKind
 from drake_sa.sim.yaml_schema import check_yaml
-
 
 
 @dataclasses.dataclass

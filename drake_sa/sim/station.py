@@ -13,11 +13,20 @@ import logging
 import typing
 
 import numpy as np
-from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role, SceneGraph
-from pydrake.geometry import Box, Cylinder
+from pydrake.geometry import (
+    Box,
+    Cylinder,
+    Meshcat,
+    MeshcatVisualizer,
+    MeshcatVisualizerParams,
+    Role,
+    SceneGraph,
+)
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.multibody.inverse_kinematics import (DifferentialInverseKinematicsIntegrator,
-                                                  DifferentialInverseKinematicsParameters)
+from pydrake.multibody.inverse_kinematics import (
+    DifferentialInverseKinematicsIntegrator,
+    DifferentialInverseKinematicsParameters,
+)
 from pydrake.multibody.parsing import ModelDirectives, Parser, ProcessModelDirectives
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.multibody.tree import Body, JointActuatorIndex, ModelInstanceIndex, PdControllerGains
@@ -25,18 +34,23 @@ from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 from pydrake.systems.primitives import StateInterpolatorWithDiscreteDerivative
 
+from drake_sa.autonomy.grasps import (
+    CrowdedLayout,
+    ObjectGeometry,
+    grasp_targets,
+    pre_grasp_positions,
+    sample_layout,
+)
 from drake_sa.common.paths import MODELS_DIR
-from drake_sa.autonomy.grasps import (CrowdedLayout, ObjectGeometry, grasp_targets, pre_grasp_positions,
-                             sample_layout)
-from drake_sa.sim.reachability import reachable_targets
-from drake_sa.errors import ScenarioError, UnreachableGoal
-from drake_sa.sim.scenario import Scenario
 from drake_sa.common.seeding import random_stream
+from drake_sa.errors import ScenarioError, UnreachableGoal
+from drake_sa.humans.systems.head_pose_source import HeadPoseSource
+from drake_sa.sim.reachability import reachable_targets
+from drake_sa.sim.scenario import Scenario
 from drake_sa.sim.systems.end_effector_pose import EndEffectorPose
 from drake_sa.sim.systems.following_error_guard import FollowingErrorGuard
-from drake_sa.sim.world_camera import add_world_camera, world_camera_intrinsics
-from drake_sa.humans.systems.head_pose_source import HeadPoseSource
 from drake_sa.sim.systems.twist_to_pose_target import TwistToPoseTarget
+from drake_sa.sim.world_camera import add_world_camera, world_camera_intrinsics
 
 _log = logging.getLogger(__name__)
 

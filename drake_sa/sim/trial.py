@@ -19,11 +19,18 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Context, EventStatus
 
 from drake_sa.common.progress import ProgressLine
-from drake_sa.sim.diagram import TrialDiagram, build_diagram
-from drake_sa.humans.eye_params import GazeLabel, TARGETS
+from drake_sa.evaluation.metrics import (
+    accuracy_at,
+    active_fraction,
+    at_goal,
+    completion_time,
+    fixation_goal_share,
+    input_integral,
+    stabilization_time,
+)
+from drake_sa.humans.eye_params import TARGETS, GazeLabel
 from drake_sa.humans.joystick import joystick_scaling
-from drake_sa.evaluation.metrics import (accuracy_at, active_fraction, at_goal, completion_time,
-                              fixation_goal_share, input_integral, stabilization_time)
+from drake_sa.sim.diagram import TrialDiagram, build_diagram
 from drake_sa.sim.scenario import Scenario
 from drake_sa.trackers.episodes import Episode
 

@@ -13,12 +13,19 @@ from typing import NamedTuple
 
 import numpy as np
 from pydrake.common.value import Value
-from pydrake.geometry import (ClippingRange, ColorRenderCamera, DepthRange, DepthRenderCamera,
-                              FrameId, MakeRenderEngineVtk, RenderCameraCore,
-                              RenderEngineVtkParams, SceneGraph)
+from pydrake.geometry import (
+    ClippingRange,
+    ColorRenderCamera,
+    DepthRange,
+    DepthRenderCamera,
+    FrameId,
+    MakeRenderEngineVtk,
+    RenderCameraCore,
+    RenderEngineVtkParams,
+    SceneGraph,
+)
 from pydrake.math import RigidTransform
-from pydrake.systems.framework import (Context, Diagram, DiagramBuilder,
-                                       LeafSystem)
+from pydrake.systems.framework import Context, Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.sensors import CameraInfo, ImageRgba8U, RgbdSensor
 
 from drake_sa.gaze.fiducials import vtk_render_intrinsics
@@ -39,7 +46,8 @@ class _ImageSampler(LeafSystem):
 
     def __init__(self, period: float, width: int, height: int):
         super().__init__()
-        self._image_input = self.DeclareAbstractInputPort("image", Value(ImageRgba8U(width, height)))
+        self._image_input = self.DeclareAbstractInputPort(
+            "image", Value(ImageRgba8U(width, height)))
         image = self.DeclareAbstractState(Value(ImageRgba8U(width, height)))
         time = self.DeclareAbstractState(Value(np.nan))
         self._image, self._time = image, time

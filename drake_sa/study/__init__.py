@@ -1,1 +1,3 @@
-"""The paper's study: planning the trials, running them (process pool or Ray, journaled), reporting."""
+"""The paper's study: planning the trials, running them (process pool or Ray, journaled),
+reporting.
+"""

@@ -16,17 +16,17 @@ The seeds, each its own named stream of the study seed (:func:`drake_sa.common.s
 from __future__ import annotations
 
 import dataclasses
-import math
 import logging
+import math
 from pathlib import Path
 
 import numpy as np
 
-from drake_sa.sim.conditions import CONDITIONS, GAZE_CONDITIONS, PAPER_CONDITIONS
-from drake_sa.humans.eye_params import GazeUserParams
 from drake_sa.common.paths import DEFAULT_SCENARIO
-from drake_sa.sim.scenario import Scenario, UserConfig
 from drake_sa.common.seeding import random_stream
+from drake_sa.humans.eye_params import GazeUserParams
+from drake_sa.sim.conditions import CONDITIONS, GAZE_CONDITIONS, PAPER_CONDITIONS
+from drake_sa.sim.scenario import Scenario, UserConfig
 
 _log = logging.getLogger(__name__)
 

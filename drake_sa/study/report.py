@@ -13,11 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_sa.evaluation import plots
 from drake_sa.common.seeding import random_stream
+from drake_sa.evaluation import plots
+from drake_sa.evaluation.statistics import CURVE_POINTS, Interval, bootstrap_interval, describe
 from drake_sa.sim.conditions import REFERENCE_CONDITION
 from drake_sa.study.plan import ACCURACY_FRACTIONS, StudyConfig
-from drake_sa.evaluation.statistics import CURVE_POINTS, Interval, bootstrap_interval, describe
 
 #: Continuous metrics summarised per condition (median, IQR) and compared pair by pair.
 CONTINUOUS_METRICS = ("completion_time_s", "active_fraction", "input_integral",

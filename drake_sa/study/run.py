@@ -22,11 +22,26 @@ from drake_sa.common.progress import ProgressLine
 from drake_sa.evaluation.statistics import normalized_curve
 from drake_sa.sim.conditions import REFERENCE_CONDITION
 from drake_sa.sim.scenario import Scenario, load_scenario
-from drake_sa.study.plan import (ACCURACY_FRACTIONS, USER_PARAMETERS, StudyConfig, TrialSpec,
-                                 pair_seed, plan_trials, scene_seed, trial_scenario)
-from drake_sa.study.report import (group_indices, plot_group, plot_sweep, summarize,
-                                   summary_markdown, write_curves_csv, write_summary_json,
-                                   write_trials_csv)
+from drake_sa.study.plan import (
+    ACCURACY_FRACTIONS,
+    USER_PARAMETERS,
+    StudyConfig,
+    TrialSpec,
+    pair_seed,
+    plan_trials,
+    scene_seed,
+    trial_scenario,
+)
+from drake_sa.study.report import (
+    group_indices,
+    plot_group,
+    plot_sweep,
+    summarize,
+    summary_markdown,
+    write_curves_csv,
+    write_summary_json,
+    write_trials_csv,
+)
 
 _log = logging.getLogger(__name__)
 

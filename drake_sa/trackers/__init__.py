@@ -1,1 +1,3 @@
-"""Real eye trackers, without Drake: Pupil Core exports, the generic gaze episode, Pupil Capture's network API."""
+"""Real eye trackers, without Drake: Pupil Core exports, the generic gaze episode, Pupil Capture's
+network API.
+"""

@@ -44,8 +44,16 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_sa.trackers.pupil import (CsvTable, DataFileError, GazePositions, MarkerDetections, SurfaceGaze,
-                            load_json, marker_tracks, read_csv_table)
+from drake_sa.trackers.pupil import (
+    CsvTable,
+    DataFileError,
+    GazePositions,
+    MarkerDetections,
+    SurfaceGaze,
+    load_json,
+    marker_tracks,
+    read_csv_table,
+)
 
 _log = logging.getLogger(__name__)
 

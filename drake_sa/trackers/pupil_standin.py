@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import zmq
 
-from drake_sa.trackers.pupil_network import (GazeSample, LOOPBACK, encode_gaze)
+from drake_sa.trackers.pupil_network import LOOPBACK, GazeSample, encode_gaze
 
 
 @dataclass

@@ -6,10 +6,10 @@ from pydrake.math import RigidTransform, RotationMatrix
 
 from drake_sa.autonomy.assistance import predict_then_act_belief
 from drake_sa.autonomy.goal_policy import TargetSet, evaluate_goals
-from drake_sa.humans.joystick import joystick_scaling
-from drake_sa.common.rotations import apply_twist
 from drake_sa.autonomy.systems.assistance_controller import AssistanceController
 from drake_sa.autonomy.systems.goal_belief_estimator import GoalBeliefEstimator
+from drake_sa.common.rotations import apply_twist
+from drake_sa.humans.joystick import joystick_scaling
 
 SCALING = joystick_scaling(0.2, 0.4)
 I3 = np.eye(3)

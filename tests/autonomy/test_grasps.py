@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from drake_sa.autonomy.grasps import (
-    CrowdedLayout,
     PALM_CLEARANCE,
     PALM_TO_EE,
     TOP_CLEARANCE,
+    CrowdedLayout,
     ObjectGeometry,
     grasp_kind,
     grasp_targets,

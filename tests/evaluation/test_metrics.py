@@ -3,8 +3,14 @@
 import numpy as np
 import pytest
 
-from drake_sa.evaluation.metrics import (accuracy_at, active_fraction, completion_time, fixation_goal_share,
-                              input_integral, stabilization_time)
+from drake_sa.evaluation.metrics import (
+    accuracy_at,
+    active_fraction,
+    completion_time,
+    fixation_goal_share,
+    input_integral,
+    stabilization_time,
+)
 
 
 def test_stabilization_and_accuracy_on_a_hand_made_belief():

@@ -9,9 +9,21 @@ import numpy as np
 import pytest
 
 from drake_sa.evaluation import plots
-from drake_sa.evaluation.plots import (BACKGROUND, BAND_ALPHA, COLORS, DARK, MUTED, band_chart, color_of,
-                            errorbar_chart, jitter_offsets, nice_ticks, plot_area, strip_chart,
-                            tick_labels)
+from drake_sa.evaluation.plots import (
+    BACKGROUND,
+    BAND_ALPHA,
+    COLORS,
+    DARK,
+    MUTED,
+    band_chart,
+    color_of,
+    errorbar_chart,
+    jitter_offsets,
+    nice_ticks,
+    plot_area,
+    strip_chart,
+    tick_labels,
+)
 
 SIZE = (800, 500)
 LEFT, TOP, RIGHT, BOTTOM = plot_area(SIZE)

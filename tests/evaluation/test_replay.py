@@ -10,13 +10,24 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drake_sa.trackers.episodes import (episode_from_surface, episode_from_world, make_episode,
-                               read_episode, read_events_csv, write_episode)
-from drake_sa.trackers.pupil import DataFileError, GazePositions, MarkerDetections, SurfaceGaze
-from drake_sa.evaluation.replay import (DEFAULT_LEADS, DEFAULT_SIGMA, make_filter,
-                             score_episode, summarize)
 from drake_sa.cli.replay import add_parser as add_replay_parser
 from drake_sa.errors import DrakeSaError
+from drake_sa.evaluation.replay import (
+    DEFAULT_LEADS,
+    DEFAULT_SIGMA,
+    make_filter,
+    score_episode,
+    summarize,
+)
+from drake_sa.trackers.episodes import (
+    episode_from_surface,
+    episode_from_world,
+    make_episode,
+    read_episode,
+    read_events_csv,
+    write_episode,
+)
+from drake_sa.trackers.pupil import DataFileError, GazePositions, MarkerDetections, SurfaceGaze
 
 OBJECTS = {"cup": np.array([100.0, 100.0]), "can": np.array([300.0, 100.0]),
            "box": np.array([100.0, 300.0]), "jar": np.array([300.0, 300.0])}
@@ -255,9 +266,17 @@ def test_episode_from_surface_and_events_csv(tmp_path):
 # The vectorised engine: models, baselines, cross-validation, intervals, calibration
 # ---------------------------------------------------------------------------------------------
 
-from drake_sa.evaluation.replay import (bootstrap_means, cross_validate, fit_baseline,  # noqa: E402
-                                        model_params, predict, predict_baseline, prepare,
-                                        query_scores, reliability)
+from drake_sa.evaluation.replay import (  # noqa: E402
+    bootstrap_means,
+    cross_validate,
+    fit_baseline,
+    model_params,
+    predict,
+    predict_baseline,
+    prepare,
+    query_scores,
+    reliability,
+)
 
 
 def _with_a_grasp(seed: int = 0):

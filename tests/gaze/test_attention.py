@@ -7,8 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from drake_sa.gaze.attention import (AttentionFilter, AttentionParams, default_params,
-                                     load_params, sigma_deg_from_cm, votes)
+from drake_sa.gaze.attention import (
+    AttentionFilter,
+    AttentionParams,
+    default_params,
+    load_params,
+    sigma_deg_from_cm,
+    votes,
+)
 
 PARAMS = AttentionParams(sigma=2.0, elsewhere_ratio=math.e**2, tau_fast_s=0.2, tau_slow_s=4.0,
                          kappa_slow=0.05, alpha_s=0.01, max_vote_s=0.1)

@@ -19,15 +19,15 @@ from pydrake.systems.sensors import ImageRgba8U
 from drake_sa.gaze import fiducials as F
 from drake_sa.gaze.attention import AttentionFilter, AttentionState, default_params, votes
 from drake_sa.gaze.filters import HmmGoalFilter, KalmanGoalFilter, KalmanState
-from drake_sa.humans.eye_params import Forced, GazeLabel, GazeUserParams
-from drake_sa.humans.eye_state import GazeContext, GazeState
-from drake_sa.humans.eyes import initial_gaze_state, step_gaze
-from drake_sa.humans.tracker_noise import GazeTargets, fixation_point_W, gaze_sample, sample_stream
-from drake_sa.humans.head_motion import head_pose, look_at
 from drake_sa.gaze.systems.fiducial_localizer import FiducialLocalizer
 from drake_sa.gaze.systems.fixation_likelihood import FixationGoalLikelihood
 from drake_sa.gaze.systems.gaze_camera import GazeCamera
+from drake_sa.humans.eye_params import Forced, GazeLabel, GazeUserParams
+from drake_sa.humans.eye_state import GazeContext, GazeState
+from drake_sa.humans.eyes import initial_gaze_state, step_gaze
+from drake_sa.humans.head_motion import head_pose, look_at
 from drake_sa.humans.systems.simulated_eyes import SimulatedEyes
+from drake_sa.humans.tracker_noise import GazeTargets, fixation_point_W, gaze_sample, sample_stream
 
 H = 1.0 / 30.0
 P = GazeUserParams()

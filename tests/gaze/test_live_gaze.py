@@ -13,6 +13,8 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
+from drake_sa.gaze.systems.gaze_source import NO_GAZE
+from drake_sa.gaze.systems.live_gaze import LiveGaze
 from drake_sa.trackers.pupil_network import (
     BadGazeMessage,
     GazeSample,
@@ -23,8 +25,6 @@ from drake_sa.trackers.pupil_network import (
     pupil_to_sim_time,
 )
 from drake_sa.trackers.pupil_standin import StandInPupilCapture
-from drake_sa.gaze.systems.gaze_source import NO_GAZE
-from drake_sa.gaze.systems.live_gaze import LiveGaze
 from tests.support import SHARED_DATA
 
 EXPORT_SAMPLE = (SHARED_DATA

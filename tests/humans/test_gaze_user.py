@@ -15,11 +15,25 @@ import math
 import numpy as np
 import pytest
 
-from drake_sa.humans.eye_params import DEFAULT_PARAMS, Forced, GazeLabel, GazeUserParams, fixation_probabilities, free_goal_probability
-from drake_sa.humans.eye_state import GazeContext, GazeState, STATE_SIZE
+from drake_sa.humans.eye_params import (
+    DEFAULT_PARAMS,
+    Forced,
+    GazeLabel,
+    GazeUserParams,
+    fixation_probabilities,
+    free_goal_probability,
+)
+from drake_sa.humans.eye_state import STATE_SIZE, GazeContext, GazeState
 from drake_sa.humans.eyes import initial_gaze_state, step_gaze
-from drake_sa.humans.tracker_noise import GazeTargets, apply_tracker_offset, fixation_point_W, gaze_sample, sample_stream, true_gaze_direction_H
 from drake_sa.humans.head_motion import base_head_pose, head_motion, head_pose, look_at
+from drake_sa.humans.tracker_noise import (
+    GazeTargets,
+    apply_tracker_offset,
+    fixation_point_W,
+    gaze_sample,
+    sample_stream,
+    true_gaze_direction_H,
+)
 
 P = DEFAULT_PARAMS
 DT = 1.0 / 30.0

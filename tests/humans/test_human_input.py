@@ -10,11 +10,17 @@ from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from drake_sa.humans.joystick import (GAMEPAD_ROTATION_BUTTON, KEY_MAP, combine_deflections,
-                               gamepad_deflection, joystick_scaling, keyboard_deflection,
-                               radial_dead_zone)
-from drake_sa.humans.systems.meshcat_joystick import STOP_BUTTON, ZERO_BUTTON, MeshcatJoystick
+from drake_sa.humans.joystick import (
+    GAMEPAD_ROTATION_BUTTON,
+    KEY_MAP,
+    combine_deflections,
+    gamepad_deflection,
+    joystick_scaling,
+    keyboard_deflection,
+    radial_dead_zone,
+)
 from drake_sa.humans.systems.joystick_input import JoystickInput
+from drake_sa.humans.systems.meshcat_joystick import STOP_BUTTON, ZERO_BUTTON, MeshcatJoystick
 
 PERIOD = 0.025
 NAN = float("nan")
@@ -206,8 +212,8 @@ def test_bad_gamepad_values_pass_through_to_joystick_input(meshcat, dut):
 def test_a_person_at_meshcat_can_stand_in_for_the_simulated_user():
     from pydrake.geometry import Meshcat
 
-    from drake_sa.sim.scenario import ScenarioError, load_scenario
     from drake_sa.sim.diagram import build_diagram
+    from drake_sa.sim.scenario import ScenarioError, load_scenario
     from drake_sa.sim.trial import run_trial
 
     scenario = load_scenario()

@@ -12,22 +12,40 @@ from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
+from drake_sa.autonomy.approach import approach_aim, best_target, desired_deflection
 from drake_sa.autonomy.huber import q_values
-from drake_sa.humans.joystick import joystick_scaling
-from drake_sa.evaluation.metrics import at_goal
 from drake_sa.common.rotations import apply_twist
-from drake_sa.sim.scenario import ScenarioError, UserConfig, load_scenario, validate_scenario
 from drake_sa.common.seeding import random_stream
+from drake_sa.evaluation.metrics import at_goal
+from drake_sa.humans.joystick import joystick_scaling
+from drake_sa.humans.joystick_user import (
+    FULL_GROUPS,
+    MODE_AXES,
+    NO_MODE,
+    NoisyUserParams,
+    UserStepState,
+    boltzmann_group,
+    candidate_q_values,
+    change_of_mind_goal,
+    choose_mode,
+    decide_deflection,
+    mode_cost_reductions,
+    pause_step,
+    reaction_steps,
+    sample_directions,
+    saturate,
+    scripted_deflection,
+    stack_targets,
+)
 from drake_sa.humans.systems.joystick_input import JoystickInput
 from drake_sa.humans.systems.joystick_user_model import JoystickUserModel
-from drake_sa.autonomy.approach import approach_aim, best_target, desired_deflection
-from drake_sa.humans.joystick_user import (FULL_GROUPS, MODE_AXES, NO_MODE, NoisyUserParams,
-                                           UserStepState, boltzmann_group, candidate_q_values,
-                                           change_of_mind_goal, choose_mode, decide_deflection,
-                                           mode_cost_reductions, pause_step, reaction_steps,
-                                           sample_directions, saturate, scripted_deflection,
-                                           stack_targets)
-from drake_sa.sim.scenario import user_params
+from drake_sa.sim.scenario import (
+    ScenarioError,
+    UserConfig,
+    load_scenario,
+    user_params,
+    validate_scenario,
+)
 from drake_sa.study.plan import sample_user_config
 
 SCALING = joystick_scaling(0.2, 0.4)

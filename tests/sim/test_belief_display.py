@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
 from pydrake.common.value import AbstractValue
@@ -13,10 +12,14 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from drake_sa.sim.display_math import (arrow_parts, arrow_rotation, bar_height, belief_color,
-                                   srgb_to_linear)
+from drake_sa.sim.display_math import (
+    arrow_parts,
+    arrow_rotation,
+    bar_height,
+    belief_color,
+    srgb_to_linear,
+)
 from drake_sa.sim.systems.belief_display import BAR_GAP, HEAD_LENGTH, BeliefDisplay
-
 from tests.support.meshcat_msgpack import animations as _animations
 from tests.support.meshcat_msgpack import property_of, transform_of
 

@@ -4,9 +4,11 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from drake_sa.sim.systems.following_error_guard import (FollowingErrorGuard,
-                                                        following_error_exceeded,
-                                                        restart_configuration)
+from drake_sa.sim.systems.following_error_guard import (
+    FollowingErrorGuard,
+    following_error_exceeded,
+    restart_configuration,
+)
 
 LOWER, UPPER = np.array([-1.0, 0.8, 0.0]), np.array([1.0, 5.5, 1.5])
 HELD = np.array([False, False, True])  # the last joint is a finger, held where it is

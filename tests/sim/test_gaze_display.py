@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-
 import cv2
 import numpy as np
 import pytest
@@ -14,14 +13,19 @@ from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
 from pydrake.systems.sensors import ImageRgba8U
 from pydrake.trajectories import PiecewisePolynomial
 
+from drake_sa.gaze.heatmap import (
+    GAZE_COLOR,
+    LOW_CONFIDENCE_COLOR,
+    auto_downsample,
+    draw_gaze,
+    draw_labels,
+    goal_probability_heatmap,
+    overlay_heatmap,
+    render_gaze_overlay,
+)
 from drake_sa.sim.display_math import belief_color, srgb_to_linear
-from drake_sa.gaze.heatmap import (GAZE_COLOR, LOW_CONFIDENCE_COLOR, auto_downsample, draw_gaze,
-                              draw_labels, goal_probability_heatmap, overlay_heatmap,
-                              render_gaze_overlay)
-from drake_sa.sim.systems.gaze_display import (MAX_OPACITY, MIN_OPACITY, GazeDisplay,
-                                           tint_opacity)
+from drake_sa.sim.systems.gaze_display import MAX_OPACITY, MIN_OPACITY, GazeDisplay, tint_opacity
 from drake_sa.sim.systems.gaze_heatmap_recorder import GazeHeatmapRecorder
-
 from tests.support.meshcat_msgpack import animations, property_of, transform_of
 
 SHAPE = (120, 160)

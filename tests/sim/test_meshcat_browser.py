@@ -19,16 +19,24 @@ import time
 import cv2
 import numpy as np
 import pytest
-from pydrake.geometry import (Box, Capsule, Cylinder, Ellipsoid, MeshcatVisualizerParams, Role,
-                              SceneGraph, Sphere, StartMeshcat)
+from pydrake.geometry import (
+    Box,
+    Capsule,
+    Cylinder,
+    Ellipsoid,
+    MeshcatVisualizerParams,
+    Role,
+    SceneGraph,
+    Sphere,
+    StartMeshcat,
+)
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import BodyIndex, ModelInstanceIndex
 from pydrake.systems.framework import Context
 
+from drake_sa.sim.diagram import build_diagram
 from drake_sa.sim.scenario import load_scenario
 from drake_sa.sim.station import build_station
-from drake_sa.sim.diagram import build_diagram
-
 from tests.support.browser import Browser, find_chromium
 
 WIDTH, HEIGHT = 800, 600

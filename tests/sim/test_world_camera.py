@@ -13,25 +13,35 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 from pydrake.common.value import Value
-from pydrake.geometry import (Box, ClippingRange, ColorRenderCamera, Meshcat, MeshcatVisualizer,
-                              MeshcatVisualizerParams, MakeRenderEngineVtk, RenderCameraCore,
-                              RenderEngineVtkParams, Role, SceneGraph)
+from pydrake.geometry import (
+    Box,
+    ClippingRange,
+    ColorRenderCamera,
+    MakeRenderEngineVtk,
+    Meshcat,
+    MeshcatVisualizer,
+    MeshcatVisualizerParams,
+    RenderCameraCore,
+    RenderEngineVtkParams,
+    Role,
+    SceneGraph,
+)
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.parsing import ModelDirectives, ProcessModelDirectives
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantValueSource, TrajectorySource
-from pydrake.trajectories import PiecewisePolynomial
 from pydrake.systems.sensors import CameraInfo, ImageRgba8U
+from pydrake.trajectories import PiecewisePolynomial
 
 from drake_sa.gaze import fiducials as F
+from drake_sa.gaze.systems.gaze_camera import GazeCamera, direction_to_pixel
 from drake_sa.humans.head_motion import base_head_pose, look_at
+from drake_sa.humans.systems.head_pose_source import FRAME_NAME, SOURCE_NAME, HeadPoseSource
 from drake_sa.sim.scenario import load_scenario
 from drake_sa.sim.station import make_parser
-from drake_sa.gaze.systems.gaze_camera import GazeCamera, direction_to_pixel
 from drake_sa.sim.world_camera import CLEAR_COLOR, WorldCamera, add_world_camera
-from drake_sa.humans.systems.head_pose_source import FRAME_NAME, SOURCE_NAME, HeadPoseSource
 
 WIDTH, HEIGHT, FOV_Y, FPS = 1280, 720, math.radians(60.0), 30.0
 #: A second head pose: 14 cm and 4.4 degrees from the base pose, the view turned right.

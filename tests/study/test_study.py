@@ -12,12 +12,11 @@ import numpy as np
 import pytest
 
 from drake_sa.cli import main
+from drake_sa.evaluation.statistics import bootstrap_interval, describe, normalized_curve
 from drake_sa.sim.scenario import load_scenario
 from drake_sa.study.plan import StudyConfig, TrialSpec, parse_sweep, plan_trials, trial_scenario
-from drake_sa.study.run import run_study, run_trials
 from drake_sa.study.report import condition_summary, metric_value, paired_comparison
-from drake_sa.evaluation.statistics import bootstrap_interval, describe, normalized_curve
-
+from drake_sa.study.run import run_study, run_trials
 
 # --------------------------------------------------------------------------------------------
 # Planning and pairing

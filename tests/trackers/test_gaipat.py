@@ -13,8 +13,13 @@ import pytest
 from drake_sa.cli import main
 from drake_sa.errors import DataFileError
 from drake_sa.trackers.episodes import read_episode, write_episode
-from drake_sa.trackers.gaipat import (combine_confidence, is_rectangle, load_dataset,
-                                      load_recording, match_confidence)
+from drake_sa.trackers.gaipat import (
+    combine_confidence,
+    is_rectangle,
+    load_dataset,
+    load_recording,
+    match_confidence,
+)
 from tests.support import SHARED_DATA
 
 GAIPAT = SHARED_DATA / "gaipat"

@@ -9,10 +9,21 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drake_sa.trackers.pupil import (DataFileError, iter_world_frames, marker_id, normalized_to_pixels,
-                            read_blinks, read_fixations, read_gaze_positions, read_info,
-                            read_marker_detections, read_surface_gaze, read_world_timestamps,
-                            surface_name, world_video_size)
+from drake_sa.trackers.pupil import (
+    DataFileError,
+    iter_world_frames,
+    marker_id,
+    normalized_to_pixels,
+    read_blinks,
+    read_fixations,
+    read_gaze_positions,
+    read_info,
+    read_marker_detections,
+    read_surface_gaze,
+    read_world_timestamps,
+    surface_name,
+    world_video_size,
+)
 from tests.support import SHARED_DATA
 
 SAMPLE = SHARED_DATA / "pupil_core_export_sample"

@@ -8,9 +8,14 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import Context, LeafSystem, ValueProducer
 
 from drake_sa.autonomy.approach import approach_aim, best_target, desired_deflection
-from drake_sa.autonomy.assistance import (AssistancePolicy, clip_to_scaling, combine,
-                                          match_user_speed, predict_then_act_belief,
-                                          qmdp_assistance)
+from drake_sa.autonomy.assistance import (
+    AssistancePolicy,
+    clip_to_scaling,
+    combine,
+    match_user_speed,
+    predict_then_act_belief,
+    qmdp_assistance,
+)
 from drake_sa.autonomy.goal_policy import GoalEvaluation, TargetSet
 
 
@@ -61,11 +66,13 @@ class AssistanceController(LeafSystem):
         self._oracle_gains = oracle_gains
         mine = targets.goal_of_target == true_goal
         self._true_p_WT, self._true_R_WT = targets.p_WT[mine], targets.R_WT[mine]
-        self._X_WE_input = self.DeclareAbstractInputPort("X_WE", AbstractValue.Make(RigidTransform()))
+        self._X_WE_input = self.DeclareAbstractInputPort(
+            "X_WE", AbstractValue.Make(RigidTransform()))
         self._V_WE_user_input = self.DeclareVectorInputPort("V_WE_user", 6)
         G = targets.num_goals
         self._belief_input = self.DeclareVectorInputPort("belief", G)
-        self._goal_evaluation_input = self.DeclareAbstractInputPort("goal_evaluation", AbstractValue.Make(GoalEvaluation(
+        self._goal_evaluation_input = self.DeclareAbstractInputPort(
+            "goal_evaluation", AbstractValue.Make(GoalEvaluation(
             *[np.zeros(G)] * 3, np.zeros((G, 6)))))
         # Both outputs derive from one command, computed once per input change.
         command = self.DeclareCacheEntry(

@@ -6,8 +6,13 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
-from drake_sa.autonomy.belief import (cap_and_floor, fuse_log_linear, maxent_update, switch_hazard,
-                             uniform_log)
+from drake_sa.autonomy.belief import (
+    cap_and_floor,
+    fuse_log_linear,
+    maxent_update,
+    switch_hazard,
+    uniform_log,
+)
 from drake_sa.autonomy.goal_policy import GoalEvaluation
 
 
@@ -43,7 +48,8 @@ class GoalBeliefEstimator(LeafSystem):
         self._beta, self._cap, self._floor = beta, cap, floor
         self._hazard_rate, self._living_reward = hazard_rate, living_reward
         G = num_goals
-        self._goal_evaluation_input = self.DeclareAbstractInputPort("goal_evaluation", AbstractValue.Make(GoalEvaluation(
+        self._goal_evaluation_input = self.DeclareAbstractInputPort(
+            "goal_evaluation", AbstractValue.Make(GoalEvaluation(
             *[np.zeros(G)] * 3, np.zeros((G, 6)))))
         evidence = evidence or {}
         self._evidence_ports = [self.DeclareVectorInputPort(f"log_likelihood_{name}", G)

@@ -33,8 +33,10 @@ class GoalEvaluator(LeafSystem):
                  aggregate: Aggregate | str = Aggregate.MIN, temperature: float = 1.0):
         super().__init__()
         self._targets, self._params = targets, params
-        self._aggregate, self._temperature = Aggregate.parse(aggregate, "GoalEvaluator: aggregate"), temperature
-        self._X_WE_input = self.DeclareAbstractInputPort("X_WE", AbstractValue.Make(RigidTransform()))
+        self._aggregate = Aggregate.parse(aggregate, "GoalEvaluator: aggregate")
+        self._temperature = temperature
+        self._X_WE_input = self.DeclareAbstractInputPort(
+            "X_WE", AbstractValue.Make(RigidTransform()))
         self._V_WE_user_input = self.DeclareVectorInputPort("V_WE_user", 6)
         self.DeclareAbstractOutputPort(
             "goal_evaluation", lambda: AbstractValue.Make(evaluate_goals(

@@ -1,1 +1,3 @@
-"""LeafSystems of the gaze pipeline: the gaze sources (GazeCamera, RecordedPupilGaze, LiveGaze), FiducialLocalizer, FixationGoalLikelihood, GripperGazeWeight."""
+"""LeafSystems of the gaze pipeline: the gaze sources (GazeCamera, RecordedPupilGaze, LiveGaze),
+FiducialLocalizer, FixationGoalLikelihood, GripperGazeWeight.
+"""

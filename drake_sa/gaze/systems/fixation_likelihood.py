@@ -8,12 +8,16 @@ from collections.abc import Mapping
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
-from drake_sa.gaze.attention import (AttentionFilter, AttentionParams, AttentionState,
-                                     default_params, sigma_deg_from_cm)
+from drake_sa.gaze.attention import (
+    AttentionFilter,
+    AttentionParams,
+    AttentionState,
+    default_params,
+    sigma_deg_from_cm,
+)
 from drake_sa.gaze.filters import FilterKind, HmmGoalFilter, KalmanGoalFilter, KalmanState
+from drake_sa.gaze.likelihood import DEFAULT_SIGMA_DEG, gaze_log_likelihood, sigma_pixels
 from drake_sa.trackers.pupil import DEFAULT_MIN_CONFIDENCE
-from drake_sa.gaze.likelihood import (DEFAULT_SIGMA_DEG,
-                                      gaze_log_likelihood, sigma_pixels)
 
 FILTERS = {FilterKind.KALMAN: KalmanGoalFilter, FilterKind.HMM: HmmGoalFilter}
 #: The smallest probability the log output takes (a filter with a zero floor / ε could give

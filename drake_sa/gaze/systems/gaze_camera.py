@@ -15,6 +15,7 @@ from pydrake.systems.framework import Context, DiscreteValues
 from drake_sa.gaze.fiducials import project_points
 from drake_sa.gaze.systems.gaze_source import NO_GAZE, GazeSource
 
+
 def direction_to_pixel(d_C: np.ndarray, K: np.ndarray) -> np.ndarray:
     """The pixel (2,) a direction in the camera frame points at, or NaN (2,).
 

@@ -33,8 +33,10 @@ class GripperGazeWeight(LeafSystem):
         super().__init__()
         self._K, self._radius_px = np.asarray(K, dtype=float), radius_px
         self._gaze_point_input = self.DeclareVectorInputPort("gaze_point", 4)
-        self._X_WC_input = self.DeclareAbstractInputPort("X_WC", AbstractValue.Make(RigidTransform()))
-        self._X_WE_input = self.DeclareAbstractInputPort("X_WE", AbstractValue.Make(RigidTransform()))
+        self._X_WC_input = self.DeclareAbstractInputPort(
+            "X_WC", AbstractValue.Make(RigidTransform()))
+        self._X_WE_input = self.DeclareAbstractInputPort(
+            "X_WE", AbstractValue.Make(RigidTransform()))
         self.DeclareVectorOutputPort("robot_weight", 1, self._calc_weight)
 
     def _calc_weight(self, context: Context, output: BasicVector) -> None:

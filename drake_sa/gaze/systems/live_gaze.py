@@ -7,9 +7,9 @@ import math
 import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues
 
+from drake_sa.gaze.systems.gaze_source import NO_GAZE, GazeSource
 from drake_sa.trackers.pupil import normalized_to_pixels
 from drake_sa.trackers.pupil_network import GazeSample, PupilGazeClient, pupil_to_sim_time
-from drake_sa.gaze.systems.gaze_source import NO_GAZE, GazeSource
 
 
 class LiveGaze(GazeSource):

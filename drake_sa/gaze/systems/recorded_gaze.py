@@ -19,10 +19,14 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, Context
 from pydrake.systems.sensors import ImageRgba8U
 
-from drake_sa.trackers.pupil import DEFAULT_MIN_CONFIDENCE
-from drake_sa.trackers.pupil import (DataFileError, read_gaze_positions, read_world_timestamps,
-                            world_video_size)
 from drake_sa.gaze.systems.gaze_source import NO_GAZE, GazeSource
+from drake_sa.trackers.pupil import (
+    DEFAULT_MIN_CONFIDENCE,
+    DataFileError,
+    read_gaze_positions,
+    read_world_timestamps,
+    world_video_size,
+)
 
 _log = logging.getLogger(__name__)
 

@@ -1,1 +1,3 @@
-"""LeafSystems of the person: JoystickUserModel, SimulatedEyes, HeadPoseSource, MeshcatJoystick, JoystickInput."""
+"""LeafSystems of the person: JoystickUserModel, SimulatedEyes, HeadPoseSource, MeshcatJoystick,
+JoystickInput.
+"""

@@ -4,8 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.common.value import Value
-from pydrake.geometry import (Box, FramePoseVector, GeometryFrame, GeometryInstance,
-                              MakePhongIllustrationProperties, SceneGraph, Sphere)
+from pydrake.geometry import (
+    Box,
+    FramePoseVector,
+    GeometryFrame,
+    GeometryInstance,
+    MakePhongIllustrationProperties,
+    SceneGraph,
+    Sphere,
+)
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import Context, LeafSystem
 

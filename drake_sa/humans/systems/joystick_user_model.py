@@ -11,13 +11,20 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
-from drake_sa.autonomy.huber import REFERENCE_PARAMS, HuberParams
-from drake_sa.humans.joystick import joystick_scaling
-from drake_sa.common.seeding import random_stream
 from drake_sa.autonomy.approach import approach_aim, best_target
-from drake_sa.humans.joystick_user import (INITIAL_MODE, NO_MODE, NoisyUserParams, UserStepState,
-                                           change_of_mind_goal, decide_deflection,
-                                           reaction_steps, scripted_deflection)
+from drake_sa.autonomy.huber import REFERENCE_PARAMS, HuberParams
+from drake_sa.common.seeding import random_stream
+from drake_sa.humans.joystick import joystick_scaling
+from drake_sa.humans.joystick_user import (
+    INITIAL_MODE,
+    NO_MODE,
+    NoisyUserParams,
+    UserStepState,
+    change_of_mind_goal,
+    decide_deflection,
+    reaction_steps,
+    scripted_deflection,
+)
 
 _log = logging.getLogger(__name__)
 
@@ -122,7 +129,8 @@ class JoystickUserModel(LeafSystem):
                 _log.info("user: the change of mind at %.3g s is to its own goal; no change",
                           self._switch_time)
 
-        self._X_WE_input = self.DeclareAbstractInputPort("X_WE", AbstractValue.Make(RigidTransform()))
+        self._X_WE_input = self.DeclareAbstractInputPort(
+            "X_WE", AbstractValue.Make(RigidTransform()))
         if scripted:
             self.DeclareVectorOutputPort("deflection", 6, self._calc_scripted)
             self.DeclareVectorOutputPort(

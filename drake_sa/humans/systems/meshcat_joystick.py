@@ -8,8 +8,13 @@ import numpy as np
 from pydrake.geometry import Meshcat
 from pydrake.systems.framework import Context, DiscreteValues, EventStatus, LeafSystem
 
-from drake_sa.humans.joystick import (GAMEPAD_DEAD_ZONE, KEY_MAP, combine_deflections,
-                               gamepad_deflection, keyboard_deflection)
+from drake_sa.humans.joystick import (
+    GAMEPAD_DEAD_ZONE,
+    KEY_MAP,
+    combine_deflections,
+    gamepad_deflection,
+    keyboard_deflection,
+)
 
 _log = logging.getLogger(__name__)
 

@@ -12,10 +12,10 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
 from drake_sa.humans.eye_params import GazeUserParams
-from drake_sa.humans.eye_state import GazeContext, GazeState, STATE_SIZE
+from drake_sa.humans.eye_state import STATE_SIZE, GazeContext, GazeState
 from drake_sa.humans.eyes import initial_gaze_state, step_gaze
-from drake_sa.humans.tracker_noise import GazeTargets, fixation_point_W, gaze_sample, sample_stream
 from drake_sa.humans.head_motion import head_pose
+from drake_sa.humans.tracker_noise import GazeTargets, fixation_point_W, gaze_sample, sample_stream
 
 _log = logging.getLogger(__name__)
 

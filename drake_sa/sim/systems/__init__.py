@@ -1,1 +1,3 @@
-"""LeafSystems of the station and its displays: EndEffectorPose, TwistToPoseTarget, BeliefDisplay, GazeDisplay, GazeHeatmapRecorder."""
+"""LeafSystems of the station and its displays: EndEffectorPose, TwistToPoseTarget, BeliefDisplay,
+GazeDisplay, GazeHeatmapRecorder.
+"""

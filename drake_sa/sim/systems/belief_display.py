@@ -10,8 +10,14 @@ from pydrake.geometry import Box, Cylinder, Meshcat, MeshcatCone, Rgba
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.framework import Context, EventStatus, LeafSystem
 
-from drake_sa.sim.display_math import (arrow_parts, arrow_rotation, bar_height, belief_color,
-                                   checked_goal_markers, srgb_to_linear)
+from drake_sa.sim.display_math import (
+    arrow_parts,
+    arrow_rotation,
+    bar_height,
+    belief_color,
+    checked_goal_markers,
+    srgb_to_linear,
+)
 
 #: Size of a bar's square cross-section [m].
 BAR_WIDTH = 0.02
@@ -74,7 +80,8 @@ class BeliefDisplay(LeafSystem):
         self._min_speed = min_speed
 
         self._belief_input = self.DeclareVectorInputPort("belief", len(self._names))
-        self._X_WE_input = self.DeclareAbstractInputPort("X_WE", AbstractValue.Make(RigidTransform()))
+        self._X_WE_input = self.DeclareAbstractInputPort(
+            "X_WE", AbstractValue.Make(RigidTransform()))
         self._V_WE_user_input = self.DeclareVectorInputPort("V_WE_user", 6)
         self._V_WE_assist_input = self.DeclareVectorInputPort("V_WE_assist", 6)
         self.DeclareInitializationPublishEvent(self._initialize)

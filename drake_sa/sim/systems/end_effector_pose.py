@@ -28,7 +28,8 @@ class EndEffectorPose(LeafSystem):
     def __init__(self, body: Body):
         super().__init__()
         self._body_index = int(body.index())
-        self._body_poses_input = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self._body_poses_input = self.DeclareAbstractInputPort(
+            "body_poses", AbstractValue.Make([RigidTransform()]))
         self.DeclareAbstractOutputPort(
             "X_WE", lambda: AbstractValue.Make(RigidTransform()), self._calc_transform)
         self.DeclareVectorOutputPort("pose", 7, self._calc_vector)

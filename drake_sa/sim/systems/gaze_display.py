@@ -11,8 +11,12 @@ from pydrake.geometry import Cylinder, Meshcat, Rgba, Sphere
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import Context, EventStatus, LeafSystem
 
-from drake_sa.sim.display_math import (arrow_rotation, belief_color, checked_goal_markers,
-                                   srgb_to_linear)
+from drake_sa.sim.display_math import (
+    arrow_rotation,
+    belief_color,
+    checked_goal_markers,
+    srgb_to_linear,
+)
 
 #: The frustum outline drawn at the head frame H (camera convention: +z forward, +x right,
 #: +y down): a pyramid FRUSTUM_DEPTH deep whose far face spans ±FRUSTUM_HALF_SIZE (4:3).
@@ -95,9 +99,11 @@ class GazeDisplay(LeafSystem):
             raise ValueError(f"period must be positive, got {period}")
         self._prefix = prefix.strip("/")
 
-        self._X_WH_input = self.DeclareAbstractInputPort("X_WH", AbstractValue.Make(RigidTransform()))
+        self._X_WH_input = self.DeclareAbstractInputPort(
+            "X_WH", AbstractValue.Make(RigidTransform()))
         self._p_W_fixation_input = self.DeclareVectorInputPort("p_W_fixation", 3)
-        self._gaze_distribution_input = self.DeclareVectorInputPort("gaze_distribution", len(self._names))
+        self._gaze_distribution_input = self.DeclareVectorInputPort(
+            "gaze_distribution", len(self._names))
         self.DeclareInitializationPublishEvent(self._initialize)
         self.DeclarePeriodicPublishEvent(period, 0.0, self._draw)
         self.DeclareForcedPublishEvent(self._draw)

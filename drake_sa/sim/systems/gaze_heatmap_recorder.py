@@ -15,8 +15,8 @@ from pydrake.common.value import Value
 from pydrake.systems.framework import Context, EventStatus, LeafSystem
 from pydrake.systems.sensors import ImageRgba8U
 
-from drake_sa.trackers.pupil import DEFAULT_MIN_CONFIDENCE
 from drake_sa.gaze.heatmap import render_gaze_overlay
+from drake_sa.trackers.pupil import DEFAULT_MIN_CONFIDENCE
 
 _log = logging.getLogger(__name__)
 
@@ -142,7 +142,8 @@ class GazeHeatmapRecorder(LeafSystem):
         self._closed = False
 
         G = len(self._names)
-        self._image_input = self.DeclareAbstractInputPort("image", Value(ImageRgba8U(self._width, self._height)))
+        self._image_input = self.DeclareAbstractInputPort(
+            "image", Value(ImageRgba8U(self._width, self._height)))
         self._gaze_point_input = self.DeclareVectorInputPort("gaze_point", 4)
         self._object_centres_input = self.DeclareVectorInputPort("object_centres", 2 * G)
         self._object_visible_input = self.DeclareVectorInputPort("object_visible", G)
