@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import json
 import logging
 import time
@@ -31,7 +32,7 @@ from drake_sa.evaluation.replay import (
     prepare,
     report_for,
 )
-from drake_sa.gaze.attention import PARAMS_FILE
+from drake_sa.gaze.attention import PARAMS_FILE, AttentionParams, params_record
 from drake_sa.gaze.likelihood import sigma_pixels
 from drake_sa.trackers.episodes import Episode, read_episode
 from drake_sa.trackers.pupil import DEFAULT_MIN_CONFIDENCE
@@ -288,14 +289,13 @@ def _spread(fold_params: list[dict]) -> dict:
 def _save_params(args: argparse.Namespace, model: str, params: dict, report: dict) -> None:
     if model != "attention" or not args.fit:
         raise ReplayError("--save-params needs --fit and --model attention")
-    record = {"params": {k: params[k] for k in ("sigma", "elsewhere_ratio", "tau_fast_s",
-                                                 "tau_slow_s", "kappa_slow", "alpha_s")},
-              "units": params["units"], "fitted_on": {
-                  "episodes": len(args.episodes), "events": report["events"],
-                  "participants": report["participants"]},
-              "command": "drake-sa import gaipat GAIPAT --out EPISODES && drake-sa replay "
-                         "EPISODES/* --model attention --fit --save-params JSON",
-              "date": time.strftime("%Y-%m-%d")}
-    record["params"]["max_vote_s"] = 0.1
+    fields = {f.name for f in dataclasses.fields(AttentionParams)}
+    record = params_record(AttentionParams(**{k: v for k, v in params.items() if k in fields}), {
+        "units": params["units"],
+        "fitted_on": {"episodes": len(args.episodes), "events": report["events"],
+                      "participants": report["participants"]},
+        "command": "drake-sa import gaipat GAIPAT --out EPISODES && drake-sa replay "
+                   "EPISODES/* --model attention --fit --save-params JSON",
+        "date": time.strftime("%Y-%m-%d")})
     args.save_params.parent.mkdir(parents=True, exist_ok=True)
     args.save_params.write_text(json.dumps(record, indent=2) + "\n")

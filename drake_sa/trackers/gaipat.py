@@ -319,11 +319,3 @@ def load_dataset(root: Path | str, participants: Sequence[str] | None = None) ->
     root = Path(root)
     names = block_names(root / "setup" / "blocks.csv")
     return [load_recording(f, names) for f in recording_folders(root, participants)]
-
-
-def read_participant_notes(path: Path | str) -> dict[str, dict[str, str]]:
-    """setup/participants.csv → {id: {column: text}} (e.g. position, pupil calibration notes)."""
-    table = _read(Path(path), ("id",))
-    ids = table.texts("id")
-    return {i: {c: table.cells[c][k].strip() for c in table.header if c != "id"}
-            for k, i in enumerate(ids)}

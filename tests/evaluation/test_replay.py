@@ -396,3 +396,19 @@ def test_cli_cv_per_event_and_plots(tmp_path, capsys):
     assert (tmp_path / "plots" / "accuracy_vs_lead.png").stat().st_size > 1000
     assert (tmp_path / "plots" / "reliability.png").stat().st_size > 1000
     assert "leave-one-participant-out" in capsys.readouterr().out
+
+
+def test_saved_parameters_load_back_with_their_provenance(tmp_path):
+    from drake_sa.cli.replay import _save_params
+    from drake_sa.gaze.attention import AttentionParams, load_params
+
+    fitted = {"sigma": 2.5, "elsewhere_ratio": 3.0, "tau_fast_s": 0.1, "tau_slow_s": 3.0,
+              "kappa_slow": 0.05, "alpha_s": 1e-4, "units": "cm"}
+    args = argparse.Namespace(fit=True, episodes=["a", "b"], save_params=tmp_path / "p.json")
+    _save_params(args, "attention", fitted, {"events": 5, "participants": 2})
+    params, record = load_params(tmp_path / "p.json")
+    assert params == AttentionParams(2.5, 3.0, 0.1, 3.0, 0.05, 1e-4)
+    assert record["units"] == "cm" and record["fitted_on"] == {"episodes": 2, "events": 5,
+                                                               "participants": 2}
+    with pytest.raises(DrakeSaError, match="--save-params needs --fit"):
+        _save_params(argparse.Namespace(fit=False), "attention", fitted, {})

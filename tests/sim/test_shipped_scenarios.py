@@ -22,16 +22,13 @@ def test_the_list_is_not_empty():
 
 @pytest.mark.parametrize("seed", [0, 1])
 @pytest.mark.parametrize("name", SCENARIOS)
-def test_a_shipped_scenario_succeeds_under_shared_autonomy(name, seed, caplog):
+def test_a_shipped_scenario_succeeds_under_shared_autonomy(name, seed):
     scenario = load_scenario(DIAGRAMS_DIR / name)
     scenario.seed = seed
     scenario.duration = 20.0
-    with caplog.at_level(logging.INFO):
-        m = run_trial(scenario, "shared").metrics
+    m = run_trial(scenario, "shared").metrics
     assert m["success"] and not m["diverged"], m
     assert m["completion_time_s"] < 15.0
-    # Drake's repeated differential-IK status lines are summed up in one line, not echoed.
-    assert not [r for r in caplog.records if "Differential IK started returning" in r.message]
 
 
 def test_drakes_diff_ik_status_lines_are_counted_not_printed(caplog):
