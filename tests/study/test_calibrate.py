@@ -193,3 +193,14 @@ def test_calibrate_runs_tiny_and_prints_the_studies_figures(tmp_path, capsys):
     for name in ("calibration.md", "calibration.json", "eyes.csv"):
         assert (out / name).is_file()
     assert (out / "calibration.md").read_text() in printed
+
+
+def test_calibrate_refuses_a_missing_file_before_any_work(tmp_path, capsys):
+    from drake_sa.cli import main
+
+    out = tmp_path / "cal"
+    assert main(["calibrate", "--user-from", str(tmp_path / "nope.yaml"),
+                 "--out", str(out)]) == 2
+    assert capsys.readouterr().err.strip() == (
+        f"drake-sa: error: --user-from {tmp_path / 'nope.yaml'}: no such file")
+    assert not out.exists()
