@@ -51,6 +51,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "write trials.csv, p_true.csv, summary.md, summary.json, run.json and PNG plots.")
     p.add_argument("--scenario", type=Path, default=DEFAULT_SCENARIO,
                    help="base scenario YAML (default: %(default)s)")
+    p.add_argument("--user-from", type=Path, default=None, metavar="YAML",
+                   help="run this scenario's user: block on --scenario's layout, e.g. "
+                   "--scenario diagrams/dense.yaml --user-from diagrams/harmonic.yaml (the "
+                   "calibrated user); the merged scenario is written into --out")
     p.add_argument("--conditions", type=_conditions, default=",".join(PAPER_CONDITIONS),
                    help="comma-separated conditions (default: %(default)s; also blend, "
                    "gaze_only, oracle)")
@@ -99,8 +103,12 @@ def run(args: argparse.Namespace) -> int:
     from drake_sa.study.plan import StudyConfig, check_study
     from drake_sa.study.run import run_study
 
+    scenario = args.scenario
+    if args.user_from is not None:
+        scenario = _with_user_from(args.scenario, args.user_from, out)
+
     try:
-        config = StudyConfig(scenario=args.scenario, users=args.users, scenes=args.scenes,
+        config = StudyConfig(scenario=scenario, users=args.users, scenes=args.scenes,
                              conditions=args.conditions, seed=args.seed, sweep=args.sweep,
                              duration=args.duration, localization=args.localization)
     except ValueError as e:
@@ -122,6 +130,29 @@ def run(args: argparse.Namespace) -> int:
     print(f"Results in {out}/: " + ", ".join(sorted(p.name for p in out.iterdir()
                                                     if not p.name.startswith("."))))
     return 1 if summary["study"]["errors"] else 0
+
+
+def _with_user_from(scenario: Path, user_from: Path, out: Path) -> Path:
+    """The study's scenario with --user-from's user: block, by drake-sa calibrate's mechanism
+    (one implementation for both commands), written into ``out`` as
+    ``<layout>+user-of-<user's file>.yaml``: the run folder holds the scenario it ran, summary.md
+    names both sources, and --resume finds the same bytes. Both files are checked before anything
+    is written; the merged file is then checked as any scenario (check_study)."""
+    from drake_sa.study.calibrate import scenario_with_user_of, user_block
+
+    for flag, path in (("--scenario", scenario), ("--user-from", user_from)):
+        if not path.is_file():
+            raise OptionError(f"{flag} {path}: no such file")
+        try:
+            path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as e:
+            raise OptionError(f"{flag} {path}: cannot be read as UTF-8 text ({e})") from None
+    # Without one, the layout's own user would silently give way to UserConfig's defaults.
+    if not user_block(user_from.read_text(encoding="utf-8")).strip():
+        raise OptionError(f"--user-from {user_from}: has no top-level user: block")
+    out.mkdir(parents=True, exist_ok=True)
+    name = f"{scenario.stem}+user-of-{user_from.stem}.yaml"
+    return scenario_with_user_of(scenario, user_from, out / name)
 
 
 def check_ray(address: str | None) -> None:

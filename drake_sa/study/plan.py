@@ -35,8 +35,10 @@ DEFAULT_CONDITIONS = PAPER_CONDITIONS
 #: The condition every other one is compared with, pair by pair.
 #: The fractions of a trial at which accuracy and p(true goal) are reported (metrics.py's).
 ACCURACY_FRACTIONS = ("0.25", "0.5", "0.75")
-#: The per-person parameters written to trials.csv (UserConfig fields).
-USER_PARAMETERS = ("rationality", "speed", "noise", "reaction_time", "pause_rate", "modal")
+#: The per-person parameters written to trials.csv (UserConfig fields); the heading error's too,
+#: which is not drawn per person but says which joystick user ran (--user-from, a sweep).
+USER_PARAMETERS = ("rationality", "speed", "noise", "reaction_time", "pause_rate", "modal",
+                   "heading_sigma", "heading_tau")
 
 
 @dataclasses.dataclass(frozen=True)
