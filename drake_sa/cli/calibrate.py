@@ -22,8 +22,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "the eyes under shared_gaze, same users and scenes) and print each simulated figure "
         "next to the published one: the joystick belief's median stabilisation fraction (45% "
         "for Kinova joystick users on HARMONIC, IROS 2021), the share of fixations on the goal "
-        "(16%), the share of trials without one (10%) and the eye-hand lead (0.6 s). Writes "
-        "calibration.md, calibration.json, eyes.csv, eyes.json and the joystick study's folder.")
+        "(16%), the share of trials without one (10%) and the eye-hand lead (0.6 s); with --gaipat, "
+        "the eye trials' gaze before the hand's contact beside real people's before their "
+        "grasps, by one scorer on the table plane. Writes calibration.md, calibration.json, "
+        "eyes.csv, eyes.json, eye_episodes/ and the joystick study's folder.")
     p.add_argument("--scenario", type=Path, default=HARMONIC_SCENARIO,
                    help="scenario YAML (default: %(default)s, whose user: block is the "
                    "calibrated user)")
@@ -41,6 +43,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                    help="override the scenario's per-trial time limit [s]")
     p.add_argument("--eyes", action=argparse.BooleanOptionalAction, default=True,
                    help="also run the eye trials (shared_gaze) (default: on)")
+    p.add_argument("--gaipat", type=Path, default=None, metavar="DIR",
+                   help="the GAIPAT dataset's folder (or the episodes drake-sa import gaipat "
+                   "wrote): its people's share of gaze on the target before a grasp and their "
+                   "gaze lead go in the real-people column (default: those rows say it was "
+                   "not given)")
     p.add_argument("--out", type=Path, default=None,
                    help="output folder (default: a new folder under runs/)")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True,
@@ -54,10 +61,12 @@ def run(args: argparse.Namespace) -> int:
     for flag, path in (("--scenario", args.scenario), ("--user-from", args.user_from)):
         if path is not None and not path.is_file():
             raise OptionError(f"{flag} {path}: no such file")
+    if args.gaipat is not None and not args.gaipat.is_dir():
+        raise OptionError(f"--gaipat {args.gaipat}: no such folder")
     from drake_sa.study.calibrate import calibrate
 
     report = calibrate(args.scenario, out, args.users, args.scenes, args.seed, args.jobs,
-                       args.duration, args.user_from, args.eyes, args.progress)
+                       args.duration, args.user_from, args.eyes, args.progress, args.gaipat)
     print((out / "calibration.md").read_text())
     print(f"Results in {out}/")
     eyes_errors = report["eyes"]["errors"] if report["eyes"] is not None else 0

@@ -9,7 +9,11 @@ Two studies of the same simulated participants and scenes (:mod:`drake_sa.study.
 * **the eyes**: the same (user, scene) pairs under ``shared_gaze``, whose simulated eyes'
   fixation labels give the share of fixations on the goal, the share of trials without one, and
   the eye–hand lead (how long before the hand arrives the eyes land on the goal for the last
-  time), compared with the figures :mod:`drake_sa.humans.eye_params` was set from.
+  time), compared with the figures :mod:`drake_sa.humans.eye_params` was set from;
+* **gaze at contact**: the eye trials that arrive, as table-plane episodes, and (given its
+  folder) GAIPAT's grasps, scored by one function (:mod:`drake_sa.study.gaze_at_contact`): the
+  share of gaze on the target in the 2 s before contact, and how long before it gaze lands on
+  the target.
 
 The joystick's figure is the target the joystick user is calibrated to (diagrams/harmonic.yaml's
 ``user:`` block); the eyes' are shown, not tuned here. Nothing is tuned toward a gaze result.
@@ -37,11 +41,17 @@ from pathlib import Path
 import numpy as np
 
 from drake_sa.common.paths import DIAGRAMS_DIR
+from drake_sa.evaluation.contact_gaze import GAP_S, MARGIN_CM, WINDOW_S, episode_contact_gaze
 from drake_sa.evaluation.metrics import fixation_goal_share
 from drake_sa.evaluation.statistics import describe
 from drake_sa.humans.eye_params import TARGETS as FIXATION_TARGETS
 from drake_sa.humans.eye_params import GazeLabel
 from drake_sa.sim.scenario import load_scenario
+from drake_sa.study.gaze_at_contact import (
+    contact_figures,
+    gaipat_contact_figures,
+    trial_table_episode,
+)
 from drake_sa.study.plan import StudyConfig, TrialSpec, check_study, plan_trials, trial_scenario
 
 _log = logging.getLogger(__name__)
@@ -209,10 +219,18 @@ def run_labelled_trial(scenario, condition: str = EYES_CONDITION) -> dict:
     share = fixation_goal_share(labels, int(GazeLabel.GOAL), tuple(int(t) for t in
                                                                    FIXATION_TARGETS))
     arrival = outcome["arrival"]
+    episode = None
+    if arrival is not None:  # gaze on the table plane up to the contact (gaze_at_contact)
+        episode = trial_table_episode(
+            trial, context, outcome["goal"], arrival, name=f"{condition}_seed{scenario.seed}",
+            metadata={"source": "drake-sa calibrate",
+                      "description": "simulated gaze and object tops on the table plane (cm); "
+                                     "one event: the hand's arrival at its goal"})
     return {"success": arrival is not None, "arrival_s": arrival,
             "goal": station.goals[outcome["goal"]].name,
             "goal_fixation_share": share,
-            "eye_hand_lead_s": None if arrival is None else eye_hand_lead(times, labels, arrival)}
+            "eye_hand_lead_s": None if arrival is None else eye_hand_lead(times, labels, arrival),
+            "episode": episode}
 
 
 class _DropDiffIkLines(logging.Filter):
@@ -278,17 +296,22 @@ def eye_figures(rows: list[dict]) -> dict:
 
 def calibrate(scenario: Path, out: Path, users: int = 10, scenes: int = 4, seed: int = 0,
               jobs: int = 1, duration: float | None = None, user_from: Path | None = None,
-              eyes: bool = True, progress: bool = True) -> dict:
+              eyes: bool = True, progress: bool = True, gaipat: Path | None = None) -> dict:
     """Runs the calibration studies into ``out`` and returns (and writes) the report.
 
     ``out/joystick/`` is the joystick study's folder (summary.json and the rest), ``out/eyes.csv``
     and ``out/eyes.json`` the eye trials; ``out/calibration.json`` and ``calibration.md`` the
     report. ``user_from``: run on ``scenario``'s layout with that file's ``user:`` block
-    (written into ``out/scenario.yaml``).
+    (written into ``out/scenario.yaml``). ``gaipat``: GAIPAT's folder (the dataset, or the
+    episodes ``drake-sa import gaipat`` wrote), scored beside the eye trials by the same gaze-
+    at-contact scorer (:mod:`drake_sa.study.gaze_at_contact`); the eye trials' own table-plane
+    episodes go to ``out/eye_episodes/``.
     """
     from drake_sa.study.run import run_study
 
     out.mkdir(parents=True, exist_ok=True)
+    # Read first (a few seconds): a bad folder fails before the studies' minutes.
+    real_contact = gaipat_contact_figures(gaipat) if gaipat is not None else None
     if user_from is not None:
         scenario = scenario_with_user_of(scenario, user_from, out / "scenario.yaml")
     joystick = StudyConfig(scenario=scenario, users=users, scenes=scenes,
@@ -308,19 +331,39 @@ def calibrate(scenario: Path, out: Path, users: int = 10, scenes: int = 4, seed:
                      "wall_time_s": joystick_wall},
         "eyes": None,
         "targets": [dataclasses.asdict(t) for t in TARGETS],
+        "gaipat_gaze_at_contact": real_contact,
     }
     if eyes:
         config = dataclasses.replace(joystick, conditions=(EYES_CONDITION,))
         start = time.perf_counter()
         rows = run_eye_trials(config, jobs)
         wall = time.perf_counter() - start
-        _write_rows(out / "eyes.csv", rows)
         figures = eye_figures(rows)
+        figures["gaze_at_contact"] = _score_contacts(rows, out / "eye_episodes")
+        _write_rows(out / "eyes.csv", rows)
         (out / "eyes.json").write_text(json.dumps(figures, indent=2) + "\n")
         report["eyes"] = {"condition": EYES_CONDITION, **figures, "wall_time_s": wall}
     (out / "calibration.json").write_text(json.dumps(report, indent=2) + "\n")
     (out / "calibration.md").write_text(calibration_table(report))
     return report
+
+
+def _score_contacts(rows: list[dict], folder: Path) -> dict:
+    """The arrived eye trials' gaze at contact per simulated user (each row's ``episode``,
+    removed from it, is written into ``folder``; the row gains its own share and lead)."""
+    from drake_sa.trackers.episodes import write_episode
+
+    episodes, persons = [], []
+    for row in rows:
+        episode = row.pop("episode", None)
+        if episode is None:
+            continue
+        score = episode_contact_gaze(episode)
+        row["contact_share"], row["contact_lead_s"] = float(score.share[0]), float(score.lead[0])
+        write_episode(episode, folder / f"user{row['user']}_scene{row['scene']}")
+        episodes.append(episode)
+        persons.append(f"user{row['user']}")
+    return contact_figures(episodes, persons)
 
 
 def _write_rows(path: Path, rows: list[dict]) -> None:
@@ -341,6 +384,34 @@ def _quartiles(figure: dict, digits: int = 2, unit: str = "") -> str:
 
 def _share(value: float) -> str:
     return "–" if value is None or math.isnan(value) else f"{value:.2f}"
+
+
+def _contact_rows(report: dict) -> list[str]:
+    """The gaze-at-contact rows: the eye trials and GAIPAT through the one scorer, each figure
+    per person (simulated user, participant), then median [25%, 75%] over persons."""
+    eyes = report.get("eyes")
+    sim = eyes.get("gaze_at_contact") if eyes is not None else None
+    real = report.get("gaipat_gaze_at_contact")
+    if real is not None:
+        source = (f"GAIPAT: {real['persons']} participants, {real['events']} grasps from the "
+                  "stock (head-mounted Pupil Core, Lego assembly), the same scorer")
+    else:
+        source = "GAIPAT not given (--gaipat DIR)"
+
+    def cell(figures: dict | None, key: str, digits: int, unit: str) -> str:
+        if figures is None:
+            return "–"
+        return f"{_quartiles(figures[key], digits, unit)} (n={figures['persons']})"
+
+    rule = f"within {MARGIN_CM:g} cm of the target's outline on the table plane"
+    return [
+        f"| gaze on the target in the {WINDOW_S:g} s before contact, share ({rule}; per "
+        f"person's mean, median [25%, 75%] over persons) | {cell(sim, 'share', 3, '')} | "
+        f"{cell(real, 'share', 3, '')} | {source} |",
+        f"| gaze lead: contact − the last landing on the target (looks joined across gaps < "
+        f"{GAP_S:g} s; per person's median, median [25%, 75%] over persons) | "
+        f"{cell(sim, 'lead_s', 2, 's')} | {cell(real, 'lead_s', 2, 's')} | {source} |",
+    ]
 
 
 def calibration_table(report: dict) -> str:
@@ -381,6 +452,7 @@ def calibration_table(report: dict) -> str:
             f"{_quartiles(eyes['eye_hand_lead_s'], 2, 's')} | {lead.value:.1f} s | "
             f"{lead.source} |",
         ]
+    lines += _contact_rows(report)
     lines += ["",
               f"Joystick: median stabilisation {median:.2f} is "
               f"{'inside' if inside else 'OUTSIDE'} the band {stab.band[0]:.2f}–"

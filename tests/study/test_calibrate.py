@@ -165,7 +165,11 @@ def test_calibrate_runs_tiny_and_prints_the_studies_figures(tmp_path, capsys):
     assert printed.startswith("# Calibration: harmonic.yaml, 1 users × 1 scenes, seed 0")
     assert "| figure | simulated | real people | source |" in printed
     table_rows = [line for line in printed.splitlines() if re.match(r"\| [a-z]", line)]
-    assert len(table_rows) == 1 + 6  # the header and six figures
+    assert len(table_rows) == 1 + 8  # the header and eight figures
+    # Gaze at contact: a 3 s trial does not arrive, and GAIPAT was not given.
+    for starts in ("gaze on the target in the 2 s before contact", "gaze lead"):
+        row = _row(printed, starts)
+        assert row[2] == "–" and row[3] == "GAIPAT not given (--gaipat DIR)"
 
     summary = json.loads((out / "joystick" / "summary.json").read_text())
     shared = summary["groups"][0]["conditions"]["shared"]

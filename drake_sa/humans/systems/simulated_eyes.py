@@ -151,7 +151,13 @@ class SimulatedEyes(LeafSystem):
 
     def _head(self, context: Context) -> np.ndarray:
         """The head at the eyes' time (the frame time the state is for)."""
-        return head_pose(self._state(context).t, self._params, seed=self._seed)
+        return self.head_pose_at(self._state(context).t)
+
+    def head_pose_at(self, t: float) -> np.ndarray:
+        """X_WH (4×4) at eye time ``t``: the head (and the world camera riding on it) as
+        ``X_WH`` reports it for the eyes at t. A gaze sample of time t points from its origin,
+        so a logged gaze point can be turned back into a ray in the world."""
+        return head_pose(float(t), self._params, seed=self._seed)
 
     def _targets(self, context: Context) -> GazeTargets:
         p_WE = self._X_WE.Eval(context).translation()
