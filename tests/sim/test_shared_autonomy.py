@@ -22,6 +22,9 @@ CONDITIONS = ("teleop", "shared", "oracle")
 #: their limits (ServoReference) no condition reaches it within the 30 s: the hand stays
 #: pressed on the pitcher. Known; the grasp targets need clearance from the pitcher's body.
 PUSHED_ASIDE = pytest.mark.xfail(strict=True, reason="the pitcher must be pushed aside")
+#: The other goals are reached in about 6 s: a reach that needs more than this is no success
+#: for these tests, and the failing pitcher trials stop here instead of at the scenario's 30 s.
+TIME_LIMIT = 15.0
 
 
 @pytest.fixture(scope="module")
@@ -32,6 +35,7 @@ def results():
         for goal in GOALS:
             scenario = load_scenario()
             scenario.user.goal = goal
+            scenario.duration = TIME_LIMIT
             for condition in CONDITIONS:
                 out[goal, condition] = run_trial(scenario, condition).metrics
         return out

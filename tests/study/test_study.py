@@ -166,13 +166,18 @@ def test_condition_summary_by_hand():
 # End to end
 # --------------------------------------------------------------------------------------------
 
-SMALL = dict(users=2, scenes=2, duration=12.0)
+#: Long enough for most of these trials to succeed (about 5 s each), so the summary has
+#: completion times to pair; the other tests need a trial's rows, not its outcome.
+SMALL = dict(users=2, scenes=1, duration=8.0)
+#: A trial cut short: every row and curve is written all the same.
+SHORT = 3.0
 
 
 @pytest.fixture(scope="module")
 def small_study(tmp_path_factory):
-    out = tmp_path_factory.mktemp("study_jobs2")
-    summary = run_study(StudyConfig(**SMALL), out, jobs=2, progress=False)
+    # One process: spawning workers costs more than these trials (jobs are tested below).
+    out = tmp_path_factory.mktemp("study")
+    summary = run_study(StudyConfig(**SMALL), out, jobs=1, progress=False)
     return out, summary
 
 
@@ -188,7 +193,7 @@ def test_a_small_study_writes_every_file_with_one_row_per_trial(small_study):
         assert (out / name).stat().st_size > 0, name
     rows = _rows(out / "trials.csv")
     keys = [(r["user"], r["scene"], r["condition"]) for r in rows]
-    assert len(keys) == 12 and len(set(keys)) == 12
+    assert len(keys) == 6 and len(set(keys)) == 6
     for column in ("success", "completion_time_s", "active_fraction", "input_integral",
                    "stabilization_fraction", "accuracy_at_0.25", "accuracy_at_0.5",
                    "accuracy_at_0.75", "p_true_at_0.25", "p_true_final", "user_rationality",
@@ -199,13 +204,12 @@ def test_a_small_study_writes_every_file_with_one_row_per_trial(small_study):
     assert all(r["error"] == "" and r["diverged"] == "False" for r in rows)
     # Paired: one seed and one goal per (user, scene) across the conditions.
     for u in "01":
-        for m in "01":
-            pair = [r for r in rows if (r["user"], r["scene"]) == (u, m)]
-            assert len({r["seed"] for r in pair}) == 1 and len({r["goal"] for r in pair}) == 1
+        pair = [r for r in rows if (r["user"], r["scene"]) == (u, "0")]
+        assert len({r["seed"] for r in pair}) == 1 and len({r["goal"] for r in pair}) == 1
     curves = _rows(out / "p_true.csv")
-    assert len(curves) == 12
+    assert len(curves) == 6
     values = np.array([[float(v) for k, v in c.items() if k[0].isdigit()] for c in curves])
-    assert values.shape == (12, 51) and np.all((values >= 0) & (values <= 1))
+    assert values.shape == (6, 51) and np.all((values >= 0) & (values <= 1))
     # p(true goal) at half time, in trials.csv, is the curve's middle point.
     np.testing.assert_allclose([float(r["p_true_at_0.5"]) for r in rows],
                                [float(c["0.50"]) for c in curves], rtol=1e-5)
@@ -215,13 +219,14 @@ def test_a_small_study_writes_every_file_with_one_row_per_trial(small_study):
     image = cv2.imread(str(out / "p_true.png"))
     assert image is not None and image.shape[2] == 3
     text = (out / "summary.md").read_text()
-    assert "| shared_gaze | 4 |" in text and "Paired differences" in text
-    assert "12 trials (0 raised errors, 0 went NaN and were stopped)" in text
+    assert "| shared_gaze | 2 |" in text and "Paired differences" in text
+    assert "6 trials (0 raised errors, 0 went NaN and were stopped)" in text
 
 
 def test_the_summary_does_not_depend_on_the_number_of_jobs(tmp_path):
-    # Four trials are enough for the two workers to finish out of order.
-    config = StudyConfig(users=2, scenes=1, conditions=("teleop", "shared_gaze"), duration=8.0)
+    # Four trials on two workers come back in the order the workers finish them.
+    config = StudyConfig(users=2, scenes=1, conditions=("teleop", "shared_gaze"),
+                         duration=SHORT)
     run_study(config, tmp_path / "one", jobs=1, progress=False)
     run_study(config, tmp_path / "two", jobs=2, progress=False)
     for name in ("summary.json", "p_true.csv"):
@@ -230,7 +235,7 @@ def test_the_summary_does_not_depend_on_the_number_of_jobs(tmp_path):
 
 def test_ray_runs_the_same_trials_as_the_local_pool():
     pytest.importorskip("ray", reason="the 'ray' extra is not installed")
-    config = StudyConfig(users=2, scenes=1, conditions=("teleop", "shared"), duration=12.0)
+    config = StudyConfig(users=2, scenes=1, conditions=("teleop", "shared"), duration=SHORT)
     from drake_sa.study.plan import plan_trials as plan
 
     specs = plan(config)
@@ -244,7 +249,7 @@ def test_ray_runs_the_same_trials_as_the_local_pool():
 def test_a_gaze_sweep_changes_what_the_eyes_do_and_plots_the_benefit(tmp_path):
     config = StudyConfig(users=1, scenes=1, conditions=("shared", "shared_gaze"),
                          duration=12.0, sweep=parse_sweep("goal_fixation_share=0.05,0.6"))
-    summary = run_study(config, tmp_path, jobs=2, progress=False)
+    summary = run_study(config, tmp_path, jobs=1, progress=False)
     rows = _rows(tmp_path / "trials.csv")
     assert [(r["condition"], r["sweep_value"]) for r in rows] == [
         ("shared", ""), ("shared_gaze", "0.05"), ("shared_gaze", "0.6")]
@@ -303,7 +308,7 @@ def test_a_trial_that_raises_is_recorded_not_lost(tmp_path):
 def test_an_interrupted_study_resumes_where_it_stopped(tmp_path, monkeypatch):
     import drake_sa.study.run as study
 
-    config = StudyConfig(users=1, scenes=1, conditions=("teleop", "shared"), duration=12.0)
+    config = StudyConfig(users=1, scenes=1, conditions=("teleop", "shared"), duration=SHORT)
     run_study(config, tmp_path, jobs=1, progress=False)
     first = (tmp_path / "summary.json").read_bytes()
     journal = (tmp_path / "trials.jsonl").read_text().splitlines()
