@@ -158,3 +158,79 @@ def sample_layout(rng: np.random.Generator, radii: np.ndarray, region_min: np.nd
                                 f"the layout region after {max_tries} tries each")
     yaw = rng.uniform(-np.pi, np.pi, len(radii))
     return xy, yaw
+
+
+
+
+#: The hand's wrist (link 7 of our JACO model: a cylinder of radius 4.0 cm from 4.4 to 16.1 cm
+#: behind the end-effector origin, on its approach axis) as a box in the end-effector frame E,
+#: [min corner, max corner] [m], rounded out to the millimetre (tests/sim/test_scene.py measures
+#: it on the URDF). The wrist is what decides whether the hand can get into a grasp: the open
+#: fingers, spread 15 cm across, brush past a neighbour and shove it aside, but a neighbour
+#: standing where the wrist must be is pushed ahead of the hand and jams it.
+WRIST_BOX_E = np.array([[-0.041, -0.041, -0.161], [0.041, 0.041, -0.044]])
+
+
+def _box_circle_gap(p_C: np.ndarray, axes: np.ndarray, half: np.ndarray, p_O: np.ndarray,
+                    radius: float) -> float:
+    """Distance between a rectangle (centre, unit axes as columns (2, 2), half sides) and a
+    circle, negative (minus the depth of the centre inside, minus the radius) when they
+    overlap."""
+    local = np.abs(axes.T @ (p_O - p_C))
+    outside = np.linalg.norm(np.maximum(local - half, 0.0))
+    return float(outside if outside > 0.0 else -np.min(half - local)) - radius
+
+
+def _box_box_gap(p_C: np.ndarray, axes: np.ndarray, half: np.ndarray, p_O: np.ndarray,
+                 axes_O: np.ndarray, half_O: np.ndarray) -> float:
+    """The separating-axis gap of two rectangles: the largest gap between their projections on
+    any of their four side normals, positive exactly when they are apart (then at most their
+    distance)."""
+    gaps = [abs(u @ (p_O - p_C)) - half @ np.abs(axes.T @ u) - half_O @ np.abs(axes_O.T @ u)
+            for u in np.concatenate([axes, axes_O], axis=1).T]
+    return float(max(gaps))
+
+
+def way_in_clearances(p_WT: np.ndarray, R_WT: np.ndarray, obstacles: list[ObjectGeometry],
+                      standoff: float = PRE_GRASP_STANDOFF,
+                      box_E: np.ndarray = WRIST_BOX_E) -> np.ndarray:
+    """How far (T, N) the wrist passes from each upright obstacle on its way into each grasp.
+
+    The way in is the last stretch the simulated user and the oracle take (and a person would):
+    lined up at the pre-grasp, ``standoff`` back along the approach axis, then straight in.
+    ``box_E`` ([min corner, max corner] in E) swept along E's z over that stretch is a box
+    again. An upright obstacle is a prism over its footprint (a cylinder's circle, a box's
+    rectangle) between its bottom and its top, so the box, which has one axis vertical, is apart
+    from it exactly when their footprints are apart or their height intervals are: the clearance
+    is the larger of the two gaps. Positive: the wrist passes clear by at least that much;
+    negative: it would run into the obstacle.
+
+    Each target frame must have one axis vertical (side and top grasps do); raises ValueError
+    otherwise. The caller leaves out the grasped object itself, which the fingers close around.
+    """
+    p_WT, R_WT = np.atleast_2d(p_WT), np.reshape(R_WT, (-1, 3, 3))
+    lo_E, hi_E = np.array(box_E[0], float), np.array(box_E[1], float)
+    lo_E[2] -= standoff  # swept back to the pre-grasp
+    centre_E, half_E = 0.5 * (lo_E + hi_E), 0.5 * (hi_E - lo_E)
+    clearances = np.empty((len(p_WT), len(obstacles)))
+    for t, (p_T, R_T) in enumerate(zip(p_WT, R_WT)):
+        vertical = np.flatnonzero(np.isclose(np.abs(R_T[2]), 1.0, atol=1e-9))
+        if vertical.size != 1:
+            raise ValueError(f"target {t}: none of its frame's axes is vertical")
+        k = vertical[0]
+        across = [i for i in range(3) if i != k]
+        p_WC = p_T + R_T @ centre_E
+        axes, half = R_T[:2, across], half_E[across]
+        for n, obstacle in enumerate(obstacles):
+            half_height = 0.5 * (obstacle.size[1] if obstacle.kind == "cylinder"
+                                 else obstacle.size[2])
+            height_gap = max(p_WC[2] - half_E[k] - obstacle.top_z,
+                             obstacle.p_WG[2] - half_height - (p_WC[2] + half_E[k]))
+            if obstacle.kind == "cylinder":
+                footprint_gap = _box_circle_gap(p_WC[:2], axes, half, obstacle.p_WG[:2],
+                                                float(obstacle.size[0]))
+            else:
+                footprint_gap = _box_box_gap(p_WC[:2], axes, half, obstacle.p_WG[:2],
+                                             obstacle.R_WG[:2, :2], 0.5 * obstacle.size[:2])
+            clearances[t, n] = max(footprint_gap, height_gap)
+    return clearances

@@ -39,6 +39,7 @@ from drake_sa.autonomy.grasps import (
     grasp_targets,
     pre_grasp_positions,
     sample_layout,
+    way_in_clearances,
 )
 from drake_sa.common.paths import MODELS_DIR
 from drake_sa.common.seeding import random_stream
@@ -399,19 +400,25 @@ def _draw_reachable_layout(plant: MultibodyPlant, scene_graph: SceneGraph, scena
 def _make_goals(plant: MultibodyPlant, scene_graph: SceneGraph, context: Context, *,
                 scenario: Scenario, instances: list[ModelInstanceIndex],
                 control_plant: MultibodyPlant, q0: np.ndarray) -> list[Goal]:
+    geometries = [object_geometry(plant, scene_graph, i, context) for i in instances]
     goals, kept = [], []
-    for config, instance in zip(scenario.goals, instances):
-        geometry = object_geometry(plant, scene_graph, instance, context)
+    for g, (config, geometry) in enumerate(zip(scenario.goals, geometries)):
         p_WT, R_WT = grasp_targets(geometry, config.grasp, config.num_side_grasps)
-        # A grasp counts when the arm reaches it and the pre-grasp it is approached from.
-        keep = (reachable_targets(control_plant, scenario.robot.ee_frame, q0, p_WT, R_WT)
-                & reachable_targets(control_plant, scenario.robot.ee_frame, q0,
-                                    pre_grasp_positions(p_WT, R_WT), R_WT))
+        # A grasp counts when the wrist gets into it past the other goals' objects (a neighbour
+        # where the wrist must be jams the hand, or is bulldozed aside), and the arm reaches it
+        # and the pre-grasp it is approached from.
+        others = geometries[:g] + geometries[g + 1:]
+        keep = np.all(way_in_clearances(p_WT, R_WT, others) > 0.0, axis=1)
+        for p_W in (p_WT, pre_grasp_positions(p_WT, R_WT)):
+            keep[keep] = reachable_targets(control_plant, scenario.robot.ee_frame, q0,
+                                           p_W[keep], R_WT[keep])
         if not np.any(keep):
             raise UnreachableGoal(f"goal '{config.object}': none of its {len(p_WT)} grasp targets "
-                                "(with its pre-grasp) is reachable by the arm; move the object")
+                                  "(with its pre-grasp) is reachable by the arm with the wrist "
+                                  "clear of the other objects; move the object")
         goals.append(Goal(config.object, geometry, p_WT[keep], R_WT[keep]))
         kept.append(f"{config.object} {int(np.sum(keep))}/{len(keep)}")
-    # Grasps out of the arm's reach are normal (the far side of an object); one line says so.
-    _log.info("grasp targets within reach: %s", ", ".join(kept))
+    # Grasps out of the arm's reach or blocked by a neighbour are normal (the far side of an
+    # object, a side facing another); one line says so.
+    _log.info("grasp targets within reach and clear: %s", ", ".join(kept))
     return goals

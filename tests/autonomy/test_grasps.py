@@ -11,6 +11,7 @@ from drake_sa.autonomy.grasps import (
     PALM_CLEARANCE,
     PALM_TO_EE,
     TOP_CLEARANCE,
+    WRIST_BOX_E,
     CrowdedLayout,
     ObjectGeometry,
     grasp_kind,
@@ -18,6 +19,7 @@ from drake_sa.autonomy.grasps import (
     sample_layout,
     side_grasps,
     top_grasps,
+    way_in_clearances,
 )
 
 
@@ -219,3 +221,79 @@ def test_layout_too_many_objects():
                                             r"layout region after 50 tries each"):
         sample_layout(np.random.default_rng(0), [0.05] * 5, [0.0, 0.0], [0.2, 0.2], 0.05,
                       max_tries=50)
+
+
+# The wrist's way in. A side grasp from +x at (0.75, 0, 0.05): x_E = +y, y_E = up, z_E = +x. The
+# wrist box, x_E, y_E in ±0.041 and z_E in [-0.161, -0.044], swept back 0.08 to the pre-grasp,
+# covers x in [0.509, 0.706] (centre 0.6075, half 0.0985), y in ±0.041, z in [0.009, 0.091].
+SIDE_FROM_X = (np.array([[0.75, 0.0, 0.05]]),
+               np.array([[[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]]))
+
+
+def test_the_wrist_box_constant():
+    np.testing.assert_array_equal(WRIST_BOX_E, [[-0.041, -0.041, -0.161], [0.041, 0.041, -0.044]])
+
+
+@pytest.mark.parametrize(("xy", "expected"), [
+    ((0.60, 0.10), 0.059 - 0.04),          # beside the wrist: 0.10 - 0.041 out along y
+    ((0.60, 0.00), -0.041 - 0.04),         # in the way: its centre 0.041 inside the box
+    ((0.80, 0.00), 0.80 - 0.706 - 0.04),   # beyond the grasp
+    ((0.45, 0.08), math.hypot(0.059, 0.039) - 0.04),  # off the box's back corner
+])
+def test_way_in_clearance_of_a_jar_by_hand(xy, expected):
+    jar = cylinder(0.04, 0.13, (*xy, 0.065))
+    assert way_in_clearances(*SIDE_FROM_X, [jar])[0, 0] == pytest.approx(expected, abs=1e-12)
+
+
+def test_the_way_in_reaches_back_to_the_pre_grasp():
+    # A jar 0.209 behind the grasp: clear of the wrist at the grasp (its back end at 0.589), in
+    # the way at the pre-grasp (at 0.509).
+    jar = cylinder(0.04, 0.13, (0.50, 0.0, 0.065))
+    assert way_in_clearances(*SIDE_FROM_X, [jar], standoff=0.0)[0, 0] == pytest.approx(0.049)
+    assert way_in_clearances(*SIDE_FROM_X, [jar])[0, 0] == pytest.approx(-0.031)
+
+
+def test_a_flat_box_under_the_wrist_counts_by_its_height():
+    # A phone 7.5 x 15 cm under the wrist: footprints overlapping, so the heights decide; the
+    # wrist's bottom is at 0.05 - 0.041 = 0.009.
+    phone = box([0.075, 0.15, 0.012], (0.62, 0.0))
+    thinner = box([0.075, 0.15, 0.008], (0.62, 0.0))
+    np.testing.assert_allclose(way_in_clearances(*SIDE_FROM_X, [phone, thinner]),
+                               [[0.009 - 0.012, 0.009 - 0.008]], atol=1e-12)
+
+
+def test_a_box_counts_by_its_rectangle_not_its_covering_circle():
+    # Turned 90 degrees at y = 0.12, the phone's half extents along x, y are 0.075, 0.0375: the
+    # gap along y is 0.12 - 0.041 - 0.0375 = 0.0415, although its covering circle (radius
+    # 0.084) reaches into the wrist's way.
+    phone = box([0.075, 0.15, 0.012], (0.62, 0.12), yaw=math.pi / 2)
+    assert phone.footprint_radius > 0.12 - 0.041
+    assert way_in_clearances(*SIDE_FROM_X, [phone])[0, 0] == pytest.approx(0.0415, abs=1e-12)
+
+
+def test_way_in_clearance_is_the_same_in_any_direction():
+    # Approach at 45 degrees; the jar (r 0.02) 0.15 back along the approach and 0.07 along the
+    # closing axis: 0.07 - 0.041 = 0.029 outside the box sideways, inside it along the approach
+    # (0.15 vs the centre 0.1425 ± 0.0985): 0.029 - 0.02.
+    R_T = rot_z(math.pi / 4) @ SIDE_FROM_X[1][0]
+    p_T = np.array([0.75, 0.0, 0.05])
+    p_O = p_T - 0.15 * R_T[:, 2] + 0.07 * R_T[:, 0]
+    jar = cylinder(0.02, 0.13, (p_O[0], p_O[1], 0.065))
+    assert way_in_clearances(p_T, R_T, [jar])[0, 0] == pytest.approx(0.009, abs=1e-12)
+
+
+def test_a_top_grasp_clears_what_is_lower_than_its_wrist():
+    # From above at (0.70, 0.05, 0.032): z_E down, so the swept wrist spans z 0.032 + 0.044 =
+    # 0.076 to 0.032 + 0.241 = 0.273 over x 0.70 ± 0.041, y 0.05 ± 0.041.
+    R_T = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
+    p_T = np.array([0.70, 0.05, 0.032])
+    jar = cylinder(0.04, 0.13, (0.70, 0.05, 0.065))   # top 0.13: under the wrist
+    cup = cylinder(0.04, 0.06, (0.70, 0.05, 0.03))    # top 0.06: below it
+    np.testing.assert_allclose(way_in_clearances(p_T, R_T, [jar, cup]),
+                               [[0.076 - 0.13, 0.076 - 0.06]], atol=1e-12)
+
+
+def test_way_in_needs_a_vertical_axis():
+    tilted = rot_z(0.3) @ np.array([[1.0, 0.0, 0.0], [0.0, 0.8, -0.6], [0.0, 0.6, 0.8]])
+    with pytest.raises(ValueError, match="vertical"):
+        way_in_clearances(np.zeros(3), tilted, [cylinder(0.04, 0.13)])

@@ -8,9 +8,10 @@ import itertools
 
 import numpy as np
 import pytest
-from pydrake.geometry import Box
+from pydrake.geometry import Box, Cylinder
 from pydrake.multibody.math import SpatialVelocity
 
+from drake_sa.autonomy.grasps import WRIST_BOX_E, way_in_clearances
 from drake_sa.common.rotations import rotation_angle
 from drake_sa.sim.reachability import ANGLE_TOLERANCE, POSITION_TOLERANCE, solve_target_ik
 from drake_sa.sim.scenario import load_scenario
@@ -51,6 +52,12 @@ def random_stations(scenario) -> dict[int, Station]:
             scenario, seed=seed, layout=dataclasses.replace(scenario.layout, randomize=True))
         stations[seed] = build_station(randomized)
     return stations
+
+
+@pytest.fixture(scope="module")
+def dense_station() -> Station:
+    """The dense table at its own seed 0."""
+    return build_station(load_scenario(REPO / "diagrams" / "dense.yaml"))
 
 
 def xy_of(station: Station) -> np.ndarray:
@@ -302,9 +309,8 @@ def test_random_layout_goals_stay_reachable(random_stations, scenario, seed):
     assert_targets_reachable(random_stations[seed], scenario.robot.ee_frame)
 
 
-def test_the_dense_table_packs_the_same_goals_closer(station):
+def test_the_dense_table_packs_the_same_goals_closer(station, dense_station):
     dense = load_scenario(REPO / "diagrams" / "dense.yaml")
-    dense_station = build_station(dense)
     lo, hi = np.array(dense.layout.region_min), np.array(dense.layout.region_max)
     for goal in dense_station.goals:
         g = goal.geometry
@@ -328,3 +334,41 @@ def test_a_crowded_draw_is_redrawn_not_fatal():
     dense.layout.seed = scene_seed(0, 2)
     station = build_station(dense)
     assert_no_overlaps(station, dense.layout.min_gap)
+
+
+def test_the_wrist_box_covers_the_wrist_of_the_model(station, scenario):
+    """WRIST_BOX_E (grasps.py) holds link 7's collision cylinder, to within 2 mm on each face."""
+    plant, inspector = station.plant, station.scene_graph.model_inspector()
+    context = plant.CreateDefaultContext()
+    X_WE = plant.GetFrameByName(scenario.robot.ee_frame).CalcPoseInWorld(context)
+    link_7 = plant.GetBodyByName("j2s7s300_link_7")
+    X_EB = X_WE.inverse() @ plant.EvalBodyPoseInWorld(context, link_7)
+    points = []
+    for geometry_id in plant.GetCollisionGeometriesForBody(link_7):
+        shape = inspector.GetShape(geometry_id)
+        assert isinstance(shape, Cylinder)
+        X_EG = X_EB @ inspector.GetPoseInFrame(geometry_id)
+        r, half = shape.radius(), 0.5 * shape.length()
+        points += [X_EG @ np.array([r * np.cos(a), r * np.sin(a), z])
+                   for a in np.linspace(0.0, 2.0 * np.pi, 73) for z in (-half, half)]
+    points = np.array(points)
+    lo, hi = WRIST_BOX_E
+    assert np.all(points >= lo) and np.all(points <= hi)
+    np.testing.assert_allclose(points.min(axis=0), lo, atol=0.002)
+    np.testing.assert_allclose(points.max(axis=0), hi, atol=0.002)
+
+
+def test_every_kept_grasp_leaves_the_wrist_clear_of_the_other_objects(station, random_stations,
+                                                                      dense_station):
+    """A grasp whose way in puts the wrist where a neighbour stands is not offered. The dense
+    table at seed 0 once offered a cup behind the jar and the pitcher, all three of its grasps
+    with the wrist 0.3-9 cm into a neighbour; the user drove the hand into the jar, which fell,
+    and the hand jammed (before the servo's speed limits, it flung the jar aside instead). The
+    default table's own layout has such a grasp too (the pitcher's from the left front, the
+    wrist 4 cm into the cup)."""
+    for s in (station, dense_station, *random_stations.values()):
+        geometries = [g.geometry for g in s.goals]
+        for i, goal in enumerate(s.goals):
+            others = geometries[:i] + geometries[i + 1:]
+            clearances = way_in_clearances(goal.p_WT, goal.R_WT, others)
+            assert np.all(clearances > 0.0), (goal.name, clearances)

@@ -2,7 +2,11 @@
 
 The dense table once failed (seed 0): the arm, pressed against an object, fell behind its
 command until differential IK's configuration was 2 rad away, and when it slipped free the
-servo flung it sideways at 14 times the joints' speed limits.
+servo flung it sideways at 14 times the joints' speed limits. With the joint speeds held within
+their limits it then jammed: the layout offered the cup only grasps whose wrist stood in the jar
+(5 cm deep), the pitcher (9 cm) or the phone (3 mm), and the hand drove the jar over and stuck.
+Such grasps are no longer offered (the station keeps a grasp only when the wrist's way in is
+clear of the other objects), and a layout left without one for some goal is redrawn.
 """
 
 import logging
@@ -21,11 +25,7 @@ def test_the_list_is_not_empty():
 
 
 #: Known failures, each with its cause (strict: the test fails when one starts to succeed).
-KNOWN_FAILURES = {
-    ("dense.yaml", 0): "with the joint speeds held within their limits (ServoReference) the hand "
-    "jams against the jar on its way to the cup; its old success came from the servo's velocity "
-    "spikes knocking the jar over and shoving the cup 10 cm aside",
-}
+KNOWN_FAILURES: dict[tuple[str, int], str] = {}
 
 
 def _cases() -> list:
