@@ -340,6 +340,11 @@ COMMANDS: dict[str, Run | Check] = {
                              names_only=True),
     "scripts/time-gaze-likelihood 10": Run(
         "3000 frames per filter, ~2 s", _check_timing),
+    # --- Calibration -----------------------------------------------------------------------
+    "drake-sa calibrate [options]": Check("names the subcommand; two studies of 40 trials",
+                                          names_only=True),
+    "drake-sa calibrate --gaipat GAIPAT_DIR --jobs 1": Check(
+        "needs the GAIPAT dataset; 80 trials, about 7 min"),
     # --- What is inside --------------------------------------------------------------------
     ".venv/bin/python models/jaco/generate_jaco.py [--check]": Run(
         "with --check it only compares, well under 1 s; without, it rewrites the checked-in "
