@@ -171,7 +171,9 @@ def eye_hand_lead(times: np.ndarray, labels: np.ndarray, arrival: float) -> floa
 def run_labelled_trial(scenario, condition: str = EYES_CONDITION) -> dict:
     """Simulates one trial as :func:`drake_sa.sim.trial.run_trial` does (to success or the time
     limit) and returns its eyes' figures: success, the arrival time, the share of fixations on
-    the goal (as the trial's metrics count it) and the eye–hand lead."""
+    the goal (as the trial's metrics count it) and the eye–hand lead; and ``episode``, its gaze
+    on the table plane up to the arrival
+    (:func:`~drake_sa.study.gaze_at_contact.trial_table_episode`; None if it did not arrive)."""
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import EventStatus
 

@@ -101,6 +101,8 @@ def gaipat_contact_figures(folder: Path) -> dict:
     reported both ways."""
     episodes = read_gaipat(folder)
     persons = [e.participant for e in episodes]
+    _log.info("GAIPAT: %d recordings of %d participants, %d grasps", len(episodes),
+              len(set(persons)), sum(e.num_events for e in episodes))
     figures = contact_figures(episodes, persons)
     figures["source"] = str(folder)
     quality = participant_quality(folder)
