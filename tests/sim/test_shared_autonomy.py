@@ -13,17 +13,13 @@ from drake_sa.sim.trial import run_trial
 
 GOALS = ("jar", "phone", "pitcher", "cup")
 CONDITIONS = ("teleop", "shared", "oracle")
-#: The pitcher's grasps can only be reached by pushing the pitcher aside: the hand presses on
-#: it, the arm lags its command past robot.max_following_error, and the following-error guard
-#: (which keeps a held-back arm from winding up and then flinging itself free at many times
-#: its speed limits) restarts differential IK from the arm. Each restart used to reach the
-#: servo as a velocity spike (3.4x the wrist's limit) that hammered the pitcher aside: shared
-#: 23.0 s, the oracle 21.4 s, teleop 14.1 s. Since the servo's reference keeps the joints within
-#: their limits (ServoReference) no condition reaches it within the 30 s: the hand stays
-#: pressed on the pitcher. Known; the grasp targets need clearance from the pitcher's body.
-PUSHED_ASIDE = pytest.mark.xfail(strict=True, reason="the pitcher must be pushed aside")
+#: The pitcher was once out of reach of every condition within the time limit: the grasp the
+#: user and the oracle steered for (from the near left) put the wrist 4.1 cm into the cup in
+#: front of it, so the hand pressed on the cup (shoving it 2-8 cm) until the 15 s ran out, with
+#: 15-48 following-error restarts. The station no longer offers a grasp whose wrist's way in runs
+#: into another object; teleop now takes 5.3 s, shared 3.6 s, the oracle 3.5 s.
 #: The other goals are reached in about 6 s: a reach that needs more than this is no success
-#: for these tests, and the failing pitcher trials stop here instead of at the scenario's 30 s.
+#: for these tests, and a failing trial stops here instead of at the scenario's 30 s.
 TIME_LIMIT = 15.0
 
 
@@ -43,8 +39,7 @@ def results():
         logging.disable(logging.NOTSET)
 
 
-@pytest.mark.parametrize("goal", [g if g != "pitcher" else pytest.param(g, marks=PUSHED_ASIDE)
-                                  for g in GOALS])
+@pytest.mark.parametrize("goal", GOALS)
 def test_shared_autonomy_finds_the_goal_and_succeeds(results, goal):
     m = results[goal, "shared"]
     assert m["success"] and m["goal"] == goal
@@ -52,8 +47,7 @@ def test_shared_autonomy_finds_the_goal_and_succeeds(results, goal):
     assert m["accuracy_at"]["0.75"]
 
 
-@pytest.mark.parametrize("goal", [g if g != "pitcher" else pytest.param(g, marks=PUSHED_ASIDE)
-                                  for g in GOALS])
+@pytest.mark.parametrize("goal", GOALS)
 def test_the_oracle_is_fastest(results, goal):
     times = {c: results[goal, c]["completion_time_s"] for c in CONDITIONS}
     assert all(t is not None for t in times.values()), times
