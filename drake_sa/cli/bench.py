@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 from drake_sa.cli.outputs import check_out_file, integer, number
+from drake_sa.errors import OptionError
 from drake_sa.sim.yaml_schema import Range
 
 #: Simulated seconds per repeat: an hour at most (a typo guard; the defaults are 3 s and 1 s).
@@ -29,6 +30,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                    help="simulated seconds of (c) per repeat (default: %(default)s)")
     p.add_argument("--repeats", type=REPEATS, default=3,
                    help="interleaved repeats of (a), (b), (c) (default: %(default)s)")
+    p.add_argument("--renderer", choices=("vtk", "gl"), default="vtk",
+                   help="the engine that renders (c) and (c'): vtk (headless anywhere) or gl "
+                   "(Drake's OpenGL renderer; needs an X display, e.g. xvfb-run -a drake-sa "
+                   "bench --renderer gl) (default: %(default)s)")
     p.add_argument("--study", action=argparse.BooleanOptionalAction, default=True,
                    help="measure study throughput with --jobs 1 and 2 (default: on)")
     p.set_defaults(run=run)
@@ -38,9 +43,14 @@ def run(args: argparse.Namespace) -> int:
     if args.json is not None:  # before the minutes of measuring, not after
         check_out_file(args.json, "--json")
     from drake_sa.sim.bench import run_bench
+    from drake_sa.sim.world_camera import renderer_problem
+
+    problem = renderer_problem(args.renderer)
+    if problem:
+        raise OptionError(f"--renderer {args.renderer}: {problem}")
     from drake_sa.study.run import study_throughput
 
-    report = run_bench(args.sim_time, args.render_time, args.repeats)
+    report = run_bench(args.sim_time, args.render_time, args.repeats, args.renderer)
     if args.study:
         report["study"] = study_throughput()
     print_report(report)
@@ -61,7 +71,7 @@ def print_report(report: dict) -> None:
     print(f"  (b) shared_gaze, projected fiducials            "
           f"{spread(rtf['shared_gaze_projected'])}")
     print(f"  (c) shared_gaze, 30 Hz rendering + AprilTags    "
-          f"{spread(rtf['shared_gaze_rendered'])}")
+          f"{spread(rtf['shared_gaze_rendered'])}  ({report['renderer']} renderer)")
     print(f"  (c') the same at Pupil Core's 640x480            "
           f"{spread(rtf['shared_gaze_rendered_640x480'])}")
     print(f"  wall time (b)/(a) for the same simulated time   {spread(ratio)}")

@@ -11,8 +11,8 @@ Conventions:
 - Camera frame C as Drake's ``RgbdSensor`` and OpenCV: origin at the optical centre, +z forward,
   +x right, +y down. Poses are 4x4 homogeneous numpy arrays; ``X_AB`` maps B coordinates to A.
 - Pixels as OpenCV: (u, v) = (column, row), the centre of the top-left pixel at (0, 0), so an
-  image spans [-0.5, W - 0.5] x [-0.5, H - 0.5]. Drake's VTK renders sit half a pixel off their
-  ``CameraInfo`` in this convention: use :func:`vtk_render_intrinsics` for their K.
+  image spans [-0.5, W - 0.5] x [-0.5, H - 0.5]. Drake's renders sit half a pixel off their
+  ``CameraInfo`` in this convention: use :func:`render_intrinsics` for their K.
 - A marker frame M lies at the centre of the marker's black square, x along the printed tag's
   right, y along its up, z out of the face (``models/scene/README.md``). Corners are always in
   OpenCV's order: the printed tag's top-left, top-right, bottom-right, bottom-left.
@@ -328,14 +328,16 @@ def invert_pose(X_AB: np.ndarray) -> np.ndarray:
 # --- projection (pure) ---------------------------------------------------------------------------
 
 
-def vtk_render_intrinsics(K: np.ndarray) -> np.ndarray:
-    """The intrinsics, in OpenCV's pixel convention, of an image rendered by RenderEngineVtk.
+def render_intrinsics(K: np.ndarray) -> np.ndarray:
+    """The intrinsics, in OpenCV's pixel convention, of an image rendered by Drake.
 
-    Measured with pydrake 1.51: the image content lies half a pixel up and left of where
-    ``CameraInfo.intrinsic_matrix()`` puts it in OpenCV's convention (a sphere on the optical
-    axis of a 640x480 camera renders centred at (319.0, 239.0), not at (cx, cy) =
-    (319.5, 239.5)). Use this K with OpenCV on rendered frames; real cameras use their
-    calibration. ``tests/test_fiducials.py`` re-measures the offset.
+    Measured with pydrake 1.51, the same for RenderEngineVtk and RenderEngineGl: the image
+    content lies half a pixel up and left of where ``CameraInfo.intrinsic_matrix()`` puts it in
+    OpenCV's convention (a sphere on the optical axis of a 640x480 camera renders centred at
+    (319.0, 239.0), not at (cx, cy) = (319.5, 239.5); 1280x720: (639.0, 359.0)). Use this K
+    with OpenCV on rendered frames; real cameras use their calibration.
+    ``tests/gaze/test_fiducials.py`` re-measures the offset for VTK,
+    ``tests/sim/test_render_engine_gl.py`` for GL.
     """
     K = np.array(K, dtype=float)
     K[0, 2] -= 0.5

@@ -62,9 +62,10 @@ STAGES = ("plant", "diff_ik", *STAGE_FILES, "meshcat")
 
 
 def _trial(condition: str, localization: str, size: tuple[int, int] | None = None,
-           meshcat: Meshcat | None = None) -> TrialDiagram:
+           meshcat: Meshcat | None = None, renderer: str = "vtk") -> TrialDiagram:
     scenario = load_scenario(DEFAULT_SCENARIO)
     scenario.gaze.localization = localization
+    scenario.gaze.renderer = renderer
     if size is not None:
         scenario.gaze.width, scenario.gaze.height = size
     scenario.gaze.video = False
@@ -90,10 +91,10 @@ def _spread(values: list[float]) -> dict[str, float | list[float]]:
             "runs": values}
 
 
-def interleaved_realtime_factors(sim_time: float, render_time: float,
-                                 repeats: int) -> dict[str, dict]:
+def interleaved_realtime_factors(sim_time: float, render_time: float, repeats: int,
+                                 renderer: str = "vtk") -> dict[str, dict]:
     """Each case's real-time factor and the wall ratio (b)/(a), over interleaved repeats."""
-    trials = {name: _trial(*case) for name, case in CASES.items()}
+    trials = {name: _trial(*case, renderer=renderer) for name, case in CASES.items()}
     rtf: dict[str, list[float]] = {name: [] for name in CASES}
     ratio = []
     for _ in range(repeats):
@@ -163,9 +164,9 @@ def _profile_shares(run: Callable[[], None]) -> dict[str, float]:
     return seconds
 
 
-def stage_breakdown(render_time: float) -> dict[str, float]:
+def stage_breakdown(render_time: float, renderer: str = "vtk") -> dict[str, float]:
     """Milliseconds of wall time per simulated second, per stage, of case (c)."""
-    trial = _trial("shared_gaze", "detected")
+    trial = _trial("shared_gaze", "detected", renderer=renderer)
     wall = _simulate(trial, render_time)
     profiled = _profile_shares(lambda: _simulate(trial, render_time))
     scale = wall / profiled.pop("_total")
@@ -200,12 +201,14 @@ def policy_tick_seconds(num_targets: int, repeats: int, seed: int = 0) -> float:
     return (time.perf_counter() - start) / repeats
 
 
-def run_bench(sim_time: float = 3.0, render_time: float = 1.0, repeats: int = 3) -> dict:
-    """Every figure of ``drake-sa bench`` (see the module docstring)."""
+def run_bench(sim_time: float = 3.0, render_time: float = 1.0, repeats: int = 3,
+              renderer: str = "vtk") -> dict:
+    """Every figure of ``drake-sa bench`` (see the module docstring); ``renderer`` draws the
+    rendered cases (one per process, see :mod:`drake_sa.sim.world_camera`)."""
     logging.disable(logging.WARNING)
     try:
-        report = interleaved_realtime_factors(sim_time, render_time, repeats)
-        report["stage_ms_per_sim_s"] = stage_breakdown(render_time)
+        report = interleaved_realtime_factors(sim_time, render_time, repeats, renderer)
+        report["stage_ms_per_sim_s"] = stage_breakdown(render_time, renderer)
     finally:
         logging.disable(logging.NOTSET)
     ticks = {n: policy_tick_seconds(n, max(20, 3000 // n)) for n in TARGET_COUNTS}
@@ -216,5 +219,6 @@ def run_bench(sim_time: float = 3.0, render_time: float = 1.0, repeats: int = 3)
         "policy_tick_ms": {str(n): 1e3 * ticks[n] for n in TARGET_COUNTS},
         "policy_tick_fit": {"ms_fixed": 1e3 * intercept, "us_per_target": 1e6 * slope},
         "sim_time_s": sim_time, "render_sim_time_s": render_time, "repeats": repeats,
+        "renderer": str(renderer),
     })
     return report

@@ -27,6 +27,7 @@ from drake_sa.gaze.fiducials import Localization
 from drake_sa.gaze.filters import FilterKind
 from drake_sa.humans.joystick_user import NoisyUserParams
 from drake_sa.sim.conditions import GazeSourceKind, UserKind
+from drake_sa.sim.world_camera import Renderer, renderer_problem
 from drake_sa.sim.yaml_schema import Range, check_yaml
 
 _log = logging.getLogger(__name__)
@@ -197,6 +198,10 @@ class GazeConfig:
     #: paper's pipeline); "projected": object image centres from the known poses, no rendering
     #: (for large studies).
     localization: str = "detected"
+    #: With "detected", the engine that renders the world camera: "vtk" (headless anywhere) or
+    #: "gl" (Drake's OpenGL renderer, about 8x faster per frame on a software rasteriser; needs
+    #: an X display, e.g. under xvfb-run). The images agree to the pixel's centre (README "Speed").
+    renderer: str = "vtk"
     #: The world camera: Pupil Core's 1280×720 at 30 Hz (smaller is faster, but the objects'
     #: 5 cm tags stop decoding at 640×480); a pinhole with this vertical field of view [deg].
     width: int = 1280
@@ -373,6 +378,7 @@ MODES: typing.Dict[str, typing.Type[Mode]] = {
     "controller.aggregate": Aggregate,
     "gaze.source": GazeSourceKind,
     "gaze.localization": Localization,
+    "gaze.renderer": Renderer,
     "gaze.filter": FilterKind,
 }
 
@@ -608,6 +614,9 @@ def _check_user(user: UserConfig, names: typing.List[str], fail: Fail) -> None:
 def _check_gaze(gaze: GazeConfig, origin: Origin, fail: Fail) -> None:
     from drake_sa.humans.eye_params import GazeUserParams, params_with
 
+    problem = renderer_problem(gaze.renderer) if gaze.renderer in Renderer.names() else None
+    if problem and gaze.localization == Localization.DETECTED:
+        fail("gaze.renderer", problem)
     if gaze.source == GazeSourceKind.RECORDING and not gaze.recording:
         fail("gaze.recording", "a recording source needs the recording's folder")
     if len(gaze.recording_intrinsics) != 4:

@@ -371,7 +371,7 @@ def _add_head_and_camera(builder: DiagramBuilder, scene_graph: SceneGraph,
     if gaze.localization != "detected":
         return world_camera_intrinsics(gaze.width, gaze.height, fov_y)
     camera, K = add_world_camera(builder, scene_graph, head.frame_id, gaze.width, gaze.height,
-                                 fov_y, gaze.fps)
+                                 fov_y, gaze.fps, renderer=gaze.renderer)
     builder.ExportOutput(camera.color_image_output_port(), "world_image")
     return K
 

@@ -3,12 +3,19 @@
 The world camera is an ``RgbdSensor`` on the head frame H
 (:class:`~drake_sa.humans.systems.head_pose_source.HeadPoseSource`), sampled every frame period.
 Pixels are OpenCV's (see :mod:`drake_sa.gaze.fiducials`): :func:`add_world_camera` returns the K
-that matches its rendered pixels in that convention (Drake's VTK renders sit half a pixel off
-their ``CameraInfo``).
+that matches its rendered pixels in that convention (Drake's renders sit half a pixel off their
+``CameraInfo``, VTK's and GL's alike).
+
+Two of Drake's renderers can draw it (:class:`Renderer`): VTK, which renders headless through
+EGL anywhere, and Drake's own OpenGL one, about 8x faster per frame on these machines' software
+rasteriser, which needs an X display (a desktop's, or Xvfb's). One process uses one of them:
+VTK's EGL context and GL's GLX context do not coexist in a process here (a VTK camera after a
+GL one renders black with "Unable to eglMakeCurrent", a GL one after VTK fails in GLX).
 """
 
 from __future__ import annotations
 
+import os
 from typing import NamedTuple
 
 import numpy as np
@@ -19,16 +26,20 @@ from pydrake.geometry import (
     DepthRange,
     DepthRenderCamera,
     FrameId,
+    MakeRenderEngineGl,
     MakeRenderEngineVtk,
     RenderCameraCore,
+    RenderEngineGlParams,
     RenderEngineVtkParams,
+    Rgba,
     SceneGraph,
 )
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.sensors import CameraInfo, ImageRgba8U, RgbdSensor
 
-from drake_sa.gaze.fiducials import vtk_render_intrinsics
+from drake_sa.common.modes import Mode
+from drake_sa.gaze.fiducials import render_intrinsics
 
 #: The camera renders what lies between these distances from it [m].
 CLIPPING_NEAR, CLIPPING_FAR = 0.05, 5.0
@@ -36,8 +47,37 @@ CLIPPING_NEAR, CLIPPING_FAR = 0.05, 5.0
 #: the floor from cameras, see ``station.CAMERA_HIDDEN_MODELS``), so tags at the table's edge
 #: keep their contrast against what lies beyond it.
 CLEAR_COLOR = (0.3, 0.3, 0.3)
-#: The type RenderEngineVtk reports (its K convention is the one :func:`add_world_camera` knows).
-VTK_RENDERER_TYPE = "RenderEngineVtk"
+
+
+class Renderer(Mode):
+    """Which of Drake's render engines draws the world camera's image."""
+
+    #: RenderEngineVtk: headless through EGL, wherever Drake runs.
+    VTK = "vtk"
+    #: RenderEngineGl: Drake's OpenGL renderer; needs an X display (``DISPLAY``).
+    GL = "gl"
+
+
+#: The name the world camera's renderer is added to SceneGraph under.
+WORLD_RENDERER_NAME = "world"
+#: The engine type names SceneGraph reports, whose pixel convention :func:`render_intrinsics`
+#: was measured on (tests/gaze/test_fiducials.py and tests/sim/test_render_engine_gl.py).
+RENDERER_TYPES = {Renderer.VTK: "RenderEngineVtk", Renderer.GL: "RenderEngineGl"}
+
+
+def renderer_problem(renderer: Renderer | str) -> str | None:
+    """Why ``renderer`` cannot render in this process's environment, or None."""
+    if Renderer.parse(renderer) == Renderer.GL and not os.environ.get("DISPLAY"):
+        return ("the gl renderer needs an X display and DISPLAY is not set: run under Xvfb "
+                "(xvfb-run -a COMMAND) or use vtk, which renders headless")
+    return None
+
+
+def make_render_engine(renderer: Renderer | str):
+    """A render engine of the given kind with the world camera's background colour."""
+    if Renderer.parse(renderer) == Renderer.GL:
+        return MakeRenderEngineGl(RenderEngineGlParams(default_clear_color=Rgba(*CLEAR_COLOR)))
+    return MakeRenderEngineVtk(RenderEngineVtkParams(default_clear_color=np.array(CLEAR_COLOR)))
 
 
 class _ImageSampler(LeafSystem):
@@ -132,19 +172,20 @@ def world_camera_intrinsics(width: int, height: int, fov_y_rad: float) -> np.nda
     """K (3, 3) of the world camera's rendered pixels in OpenCV's convention; the same K
     serves the ``projected`` localisation, which renders nothing."""
     info = CameraInfo(int(width), int(height), float(fov_y_rad))
-    return vtk_render_intrinsics(info.intrinsic_matrix())
+    return render_intrinsics(info.intrinsic_matrix())
 
 
 def add_world_camera(builder: DiagramBuilder, scene_graph: SceneGraph, frame_id: FrameId,
                      width: int, height: int, fov_y_rad: float, fps: float,
-                     renderer_name: str = "vtk", name: str = "world_camera"
-                     ) -> WorldCameraHandle:
+                     renderer: Renderer | str = Renderer.VTK,
+                     renderer_name: str = WORLD_RENDERER_NAME,
+                     name: str = "world_camera") -> WorldCameraHandle:
     """Adds the world camera on frame ``frame_id`` (the head), sampled at ``fps``.
 
     The camera frame is ``frame_id``'s frame itself (+z forward, +x right, +y down). Adds a
-    ``RenderEngineVtk`` named ``renderer_name`` to ``scene_graph`` if it has no renderer of
+    ``renderer`` engine named ``renderer_name`` to ``scene_graph`` if it has no renderer of
     that name (call this before the diagram's context is created); an existing renderer of
-    that name must be a RenderEngineVtk, the only one whose pixel convention K accounts for.
+    that name must be one of :data:`RENDERER_TYPES`, whose pixel convention K accounts for.
     The camera sees the perception role only. Connects SceneGraph's query output to it, and
     adds it to ``builder`` as ``name``.
 
@@ -154,12 +195,15 @@ def add_world_camera(builder: DiagramBuilder, scene_graph: SceneGraph, frame_id:
     :class:`GazeCamera`).
     """
     if not scene_graph.HasRenderer(renderer_name):
-        scene_graph.AddRenderer(renderer_name, MakeRenderEngineVtk(
-            RenderEngineVtkParams(default_clear_color=np.array(CLEAR_COLOR))))
+        problem = renderer_problem(renderer)
+        if problem:
+            raise ValueError(f"add_world_camera: {problem}")
+        scene_graph.AddRenderer(renderer_name, make_render_engine(renderer))
     renderer_type = scene_graph.GetRendererTypeName(renderer_name)
-    if not renderer_type.endswith(VTK_RENDERER_TYPE):
+    if not renderer_type.endswith(tuple(RENDERER_TYPES.values())):
         raise ValueError(f"add_world_camera: renderer '{renderer_name}' is a {renderer_type}; "
-                         "the returned K is only known for RenderEngineVtk")
+                         "the returned K is only known for "
+                         f"{' and '.join(RENDERER_TYPES.values())}")
     if not fps > 0:
         raise ValueError(f"add_world_camera: fps must be positive, got {fps}")
     info = CameraInfo(int(width), int(height), float(fov_y_rad))

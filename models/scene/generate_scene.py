@@ -4,7 +4,9 @@
 Writes, next to this script:
 
 - ``markers/tag36h11_<id>.png``: AprilTag tag36h11 texture (OpenCV), with a
-  white quiet zone, upscaled with nearest-neighbour so cells stay crisp;
+  white quiet zone, upscaled with nearest-neighbour so cells stay crisp; grey
+  in three channels, since Drake's GL renderer draws a one-channel texture
+  plain white (VTK draws both alike);
 - ``markers/tag36h11_<id>.obj`` / ``.mtl``: a flat textured square in its own
   x-y plane (normal +z, units metres) whose black square has the side given
   in the parameter table;
@@ -730,7 +732,7 @@ def generate(table: Table = TABLE,
     files: dict[str, bytes] = {}
     for marker in all_markers(table, objects):
         stem = f"markers/{marker_stem(marker)}"
-        files[f"{stem}.png"] = encode_png(marker_image(marker))
+        files[f"{stem}.png"] = encode_png(cv2.cvtColor(marker_image(marker), cv2.COLOR_GRAY2BGR))
         files[f"{stem}.obj"] = marker_obj(marker).encode()
         files[f"{stem}.mtl"] = marker_mtl(marker).encode()
     files["table.sdf"] = table_sdf(table).encode()

@@ -131,7 +131,7 @@ def scene() -> Scene:
         marker_table=marker_table,
         X_WM=F.marker_poses_in_world(plant, plant_context, marker_table),
         corners_W=F.marker_corners_in_world(plant, plant_context, marker_table),
-        K=F.vtk_render_intrinsics(info.intrinsic_matrix()),
+        K=F.render_intrinsics(info.intrinsic_matrix()),
         frames=frames,
     )
 
@@ -139,7 +139,7 @@ def scene() -> Scene:
 # --- the renderer's pixel convention -------------------------------------------------------------
 
 def test_vtk_render_principal_point() -> None:
-    """A sphere on the optical axis renders centred on vtk_render_intrinsics' (cx, cy)."""
+    """A sphere on the optical axis renders centred on render_intrinsics' (cx, cy)."""
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
     scene_graph.AddRenderer("vtk", MakeRenderEngineVtk(RenderEngineVtkParams()))
@@ -156,7 +156,7 @@ def test_vtk_render_principal_point() -> None:
     rgba = query.RenderColorImage(color_camera, scene_graph.world_frame_id(), X_WC).data
     v, u = np.nonzero((rgba[:, :, 0] > 100) & (rgba[:, :, 1] < 80))
     assert len(u) > 1000
-    K = F.vtk_render_intrinsics(info.intrinsic_matrix())
+    K = F.render_intrinsics(info.intrinsic_matrix())
     np.testing.assert_allclose([u.mean(), v.mean()], K[:2, 2], atol=0.05)
 
 

@@ -41,7 +41,12 @@ from drake_sa.humans.head_motion import base_head_pose, look_at
 from drake_sa.humans.systems.head_pose_source import FRAME_NAME, SOURCE_NAME, HeadPoseSource
 from drake_sa.sim.scenario import load_scenario
 from drake_sa.sim.station import make_parser
-from drake_sa.sim.world_camera import CLEAR_COLOR, WorldCamera, add_world_camera
+from drake_sa.sim.world_camera import (
+    CLEAR_COLOR,
+    WORLD_RENDERER_NAME,
+    WorldCamera,
+    add_world_camera,
+)
 
 WIDTH, HEIGHT, FOV_Y, FPS = 1280, 720, math.radians(60.0), 30.0
 #: A second head pose: 14 cm and 4.4 degrees from the base pose, the view turned right.
@@ -165,7 +170,7 @@ def test_camera_samples_at_t0_and_its_k(rig: Rig, frames: dict[str, np.ndarray])
     np.testing.assert_array_equal(
         rig.camera.color_image_unsampled_output_port().Eval(camera_context).data, frames["base"])
     np.testing.assert_array_equal(
-        rig.K, F.vtk_render_intrinsics(CameraInfo(WIDTH, HEIGHT, FOV_Y).intrinsic_matrix()))
+        rig.K, F.render_intrinsics(CameraInfo(WIDTH, HEIGHT, FOV_Y).intrinsic_matrix()))
     # Adding a second camera reuses the renderer.
     builder = DiagramBuilder()
     _, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
@@ -264,12 +269,12 @@ def test_head_geometry_is_invisible_to_cameras(rig: Rig, frames: dict[str, np.nd
     """The same views rendered in a scene with no head geometry at all are identical."""
     builder = DiagramBuilder()
     _, scene_graph = add_scene(builder)
-    scene_graph.AddRenderer("vtk", MakeRenderEngineVtk(
+    scene_graph.AddRenderer(WORLD_RENDERER_NAME, MakeRenderEngineVtk(
         RenderEngineVtkParams(default_clear_color=np.array(CLEAR_COLOR))))
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     query = scene_graph.get_query_output_port().Eval(scene_graph.GetMyContextFromRoot(context))
-    core = RenderCameraCore("vtk", CameraInfo(WIDTH, HEIGHT, FOV_Y), ClippingRange(0.05, 5.0),
+    core = RenderCameraCore(WORLD_RENDERER_NAME, CameraInfo(WIDTH, HEIGHT, FOV_Y), ClippingRange(0.05, 5.0),
                             RigidTransform())
     camera = ColorRenderCamera(core, False)
 

@@ -72,7 +72,7 @@ class FiducialLocalizer(LeafSystem):
       occlusion is not modelled).
 
     ``object_centres`` (2G) is [x0, y0, x1, y1, ...] in pixels (OpenCV's convention, see
-    :mod:`drake_sa.gaze.fiducials`; for VTK renders pass K = ``vtk_render_intrinsics(K)``), NaN
+    :mod:`drake_sa.gaze.fiducials`; for Drake renders pass K = ``render_intrinsics(K)``), NaN
     where ``object_visible`` (G, 0/1) is 0. ``X_WC`` (RigidTransform) is the pose estimate, the
     identity until ``camera_pose_valid`` (1) is 1, i.e. until a frame has given a good pose;
     ``camera_pose_time`` (1) is the time of the frame it came from (NaN before), so a consumer
