@@ -199,8 +199,8 @@ class GazeConfig:
     #: (for large studies).
     localization: str = "detected"
     #: With "detected", the engine that renders the world camera: "vtk" (headless anywhere) or
-    #: "gl" (Drake's OpenGL renderer, about 8x faster per frame on a software rasteriser; needs
-    #: an X display, e.g. under xvfb-run). The images agree to the pixel's centre (README "Speed").
+    #: "gl" (Drake's OpenGL renderer: needs an X display, a desktop's, where it can use the GPU, or
+    #: xvfb-run's; about 0.8x VTK's CPU time per frame in software). Both find the same markers.
     renderer: str = "vtk"
     #: The world camera: Pupil Core's 1280×720 at 30 Hz (smaller is faster, but the objects'
     #: 5 cm tags stop decoding at 640×480); a pinhole with this vertical field of view [deg].
