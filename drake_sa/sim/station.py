@@ -148,8 +148,13 @@ def object_geometry(plant: MultibodyPlant, scene_graph: SceneGraph,
 #: The arm's joints (then the fingers, which differential IK holds where they start).
 ARM_JOINTS = 7
 
-#: A randomised layout is redrawn this often at most until every goal is reachable.
-MAX_LAYOUT_ATTEMPTS = 20
+#: A randomised layout is redrawn this often at most until every goal keeps a grasp. Each draw
+#: has its own seeded stream, so a larger cap changes no layout found within a smaller one. The
+#: dense table takes 4.1 draws on average since a grasp must leave the wrist's way in clear
+#: (2.2 before), up to 18 (its seeds 0-39 and study scenes 0-39): at about 1 draw in 4 fitting,
+#: 20 would run out for 1 layout in 300, 50 for 1 in 2 million (a region that can never fit
+#: its goals then takes 50 draws, some seconds of IK, to say so).
+MAX_LAYOUT_ATTEMPTS = 50
 
 
 def layout_seed(scenario: Scenario) -> int:
@@ -379,7 +384,7 @@ def _add_head_and_camera(builder: DiagramBuilder, scene_graph: SceneGraph,
 def _draw_reachable_layout(plant: MultibodyPlant, scene_graph: SceneGraph, scenario: Scenario,
                            instances: list[ModelInstanceIndex],
                            make_goals: typing.Callable[[Context], list[Goal]]) -> list[Goal]:
-    """Draws layouts until every goal can be grasped; the seed fixes the whole sequence."""
+    """Draws layouts until every goal keeps a grasp; the seed fixes the whole sequence."""
     for attempt in range(MAX_LAYOUT_ATTEMPTS):
         try:
             _randomize_layout(plant, scene_graph, scenario, instances, attempt)
@@ -389,11 +394,13 @@ def _draw_reachable_layout(plant: MultibodyPlant, scene_graph: SceneGraph, scena
                        layout_seed(scenario), e)
             continue
         if attempt:
-            _log.info("layout of seed %d: draw %d fits (the earlier ones were crowded or out of "
-                      "reach)", layout_seed(scenario), attempt + 1)
+            _log.info("layout of seed %d: draw %d fits (in the earlier ones the objects were "
+                      "crowded or a goal had no grasp in reach with the wrist clear)",
+                      layout_seed(scenario), attempt + 1)
         return goals
-    raise ScenarioError(f"layout: no layout that fits and is reachable in {MAX_LAYOUT_ATTEMPTS} "
-                        "draws for this seed; enlarge or move layout.region_min/max, or lower "
+    raise ScenarioError(f"layout: no layout in {MAX_LAYOUT_ATTEMPTS} draws for this seed fits "
+                        "and leaves every goal a grasp the arm reaches with the wrist clear of "
+                        "the other objects; enlarge or move layout.region_min/max, or change "
                         "layout.min_gap")
 
 
