@@ -322,11 +322,18 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None,
     builder.Connect(plant.get_state_output_port(robot), monitor.GetInputPort("robot_state"))
     builder.Connect(monitor.GetOutputPort("V_WE_safe"), twist_to_pose.GetInputPort("V_AE_command"))
     builder.Connect(monitor.GetOutputPort("stopped"), interpolator.GetInputPort("stop"))
-    # Gravity feed-forward on top of the actuators' PD servo, as the real arm's firmware does.
-    gravity = builder.AddNamedSystem("gravity_compensation", InverseDynamics(
-        control_plant, InverseDynamics.InverseDynamicsMode.kGravityCompensation))
-    builder.Connect(plant.get_state_output_port(robot), gravity.get_input_port_estimated_state())
-    builder.Connect(gravity.get_output_port_generalized_force(),
+    # Feed-forward on top of the actuators' PD servo: the arm's inverse dynamics at the
+    # reference's acceleration (gravity, as the real arm's firmware compensates, plus
+    # M(q)·a + C(q, v)·v). Gravity alone left the inertial coupling to the PD: a joint
+    # accelerating at the reference's limit pushed the others up to 11% of their speed limit
+    # past the speed asked for (the servo reference's docstring has the measurements).
+    feed_forward = builder.AddNamedSystem("inverse_dynamics", InverseDynamics(
+        control_plant, InverseDynamics.InverseDynamicsMode.kInverseDynamics))
+    builder.Connect(plant.get_state_output_port(robot),
+                    feed_forward.get_input_port_estimated_state())
+    builder.Connect(interpolator.GetOutputPort("desired_acceleration"),
+                    feed_forward.get_input_port_desired_acceleration())
+    builder.Connect(feed_forward.get_output_port_generalized_force(),
                     plant.get_actuation_input_port(robot))
     ee_pose = builder.AddNamedSystem("ee_pose", EndEffectorPose(ee_frame.body()))
     builder.Connect(plant.get_body_poses_output_port(), ee_pose.GetInputPort("body_poses"))

@@ -17,7 +17,7 @@ def test_checked_in_graphs_match_the_code():
     assert not stale, f"re-render with scripts/render-diagrams: {stale} no longer match the code"
     # The graphs show the wiring that matters: the one command input and the servo chain.
     assert "V_WE_command" in graphs["station.dot"]
-    for name in ("diff_ik", "twist_to_pose", "gravity_compensation", "desired_state"):
+    for name in ("diff_ik", "twist_to_pose", "inverse_dynamics", "desired_state"):
         assert f"name={name}" in graphs["station.dot"]
     for name in ("user", "joystick", "station"):
         assert f"name={name}" in graphs["teleop.dot"]

@@ -16,6 +16,7 @@ from drake_sa.sim.station import build_station
 from drake_sa.sim.systems.servo_reference import (
     ACCELERATION_PER_SPEED_LIMIT,
     ServoReference,
+    ramp_acceleration,
     ramp_at,
     reference_velocity,
     speed_limited,
@@ -65,6 +66,15 @@ def test_the_ramp_is_continuous_and_stops_where_braking_ends():
     np.testing.assert_allclose(ramp_at(q0, v0, v1, 3.0, PERIOD), ramp_at(q0, v0, v1, 1, PERIOD))
     np.testing.assert_allclose(stopping_point(q0, v0, A_MAX), q0 + [0.2 * 0.2, -0.4 * 0.4]
                                / (2 * A_MAX))
+
+
+def test_the_ramps_acceleration_is_its_velocity_change_over_the_period():
+    # (0.3 − 0.2) / 0.025 = 4 and (−0.2 + 0.4) / 0.025 = 8 rad/s².
+    np.testing.assert_allclose(ramp_acceleration(np.array([0.2, -0.4]), np.array([0.3, -0.2]),
+                                                 PERIOD), [4.0, 8.0])
+    q0, v0, v1 = np.array([1.0, 2.0]), np.array([0.2, -0.4]), np.array([0.3, -0.2])
+    a = ramp_acceleration(v0, v1, PERIOD)
+    np.testing.assert_allclose(ramp_at(q0, v0, v1, 0.5, PERIOD)[2:], v0 + a * PERIOD / 2)
 
 
 def test_the_speed_limit_bounds_what_the_position_error_adds():
@@ -139,7 +149,9 @@ def test_the_reference_tracks_differential_ik_and_restarts_with_the_guard():
         ref.tick(u)
         assert np.all(np.abs(ref.desired(0.5)[2:]) <= V_REF + 1e-12)
         q, ratio = ref.servo(q)
-        assert ratio <= 1.0 + 1e-12
+        # The servo is asked for no more than the reference's cap, 0.95 of the limits: the
+        # rest is headroom for what the arm does beyond it.
+        assert ratio <= 0.95 + 1e-12
     np.testing.assert_allclose(ref.desired(1.0), np.concatenate([u, w]), atol=1e-3)
     np.testing.assert_allclose(q, u, atol=2e-3)
     # The guard re-seeds differential IK 0.3 rad back, at the measured arm (at rest): the
@@ -152,6 +164,40 @@ def test_the_reference_tracks_differential_ik_and_restarts_with_the_guard():
     x = ref.desired(0.0)
     np.testing.assert_allclose(x, np.concatenate([held_back, np.zeros(2)]))
     assert np.all(np.abs(ref.desired(1.0)[2:]) <= A_MAX * PERIOD + 1e-12)
+
+
+def test_the_reference_gives_its_acceleration_for_the_feed_forward():
+    q0 = np.array([1.0, 2.0])
+    ref = Reference(q0)
+    out = ref.dut.GetOutputPort("desired_acceleration")
+    # From rest toward full speed: as hard as allowed, 10/s × [0.6, 0.8] = [6, 8] rad/s².
+    ref.tick(q0 + V_REF * PERIOD)
+    ref.desired(0.5)
+    np.testing.assert_allclose(out.Eval(ref.context), [6.0, 8.0])
+    # Along at the speed it has: none.
+    ref = Reference(q0)
+    w = np.array([0.1, -0.1])
+    u = q0.copy()
+    for _ in range(80):  # 2 s: the catch-up on the start's lag (0.1 s time constant) is over
+        u = u + w * PERIOD
+        ref.tick(u)
+    ref.desired(0.5)
+    np.testing.assert_allclose(ref.dut.GetOutputPort("desired_acceleration").Eval(ref.context),
+                               [0.0, 0.0], atol=1e-6)
+
+
+def test_a_joint_held_still_keeps_the_limit_as_its_servo_bound():
+    # A cap of 0 (the fingers): the servo may still pull the joint back to where it is held,
+    # up to kd/kp · v_max = 0.1 s × 0.8 rad/s = 0.08 rad from the measured position.
+    dut = ServoReference(PERIOD, V_MAX, np.array([0.57, 0.0]), KP, KD, LOWER, UPPER)
+    context = dut.CreateDefaultContext()
+    dut.set_initial_position(context, np.array([1.0, 2.0]))
+    for name, value in (("q_commanded", [1.0, 2.0]), ("restart_state", np.zeros(4)),
+                        ("robot_state", [1.0, 2.05, 0.0, 0.0]), ("stop", [0.0])):
+        dut.GetInputPort(name).FixValue(context, np.asarray(value, float))
+    dut.GetInputPort("use_robot_state").FixValue(context, False)
+    np.testing.assert_allclose(dut.GetOutputPort("desired_state").Eval(context),
+                               [1.0, 2.0, 0.0, 0.0])
 
 
 def test_drakes_interpolator_turns_the_re_seed_into_a_velocity_spike():

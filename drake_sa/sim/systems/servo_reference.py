@@ -37,12 +37,18 @@ def reference_velocity(q0: np.ndarray, v0: np.ndarray, u: np.ndarray, w: np.ndar
     return np.clip(target, v0 - a_max * period, v0 + a_max * period)
 
 
+def ramp_acceleration(v0: np.ndarray, v1: np.ndarray, period: float) -> np.ndarray:
+    """The constant acceleration of a period over which the velocity ramps from ``v0`` to
+    ``v1``."""
+    return (np.asarray(v1, float) - v0) / period
+
+
 def ramp_at(q0: np.ndarray, v0: np.ndarray, v1: np.ndarray, fraction: float, period: float
             ) -> np.ndarray:
     """The desired state [q, v] a ``fraction`` (clipped to [0, 1]) into a period over which the
     velocity ramps linearly from ``v0`` to ``v1``."""
     tau = min(max(float(fraction), 0.0), 1.0) * period
-    a = (np.asarray(v1) - v0) / period
+    a = ramp_acceleration(v0, v1, period)
     return np.concatenate([q0 + v0 * tau + 0.5 * a * tau ** 2, v0 + a * tau])
 
 
@@ -84,9 +90,19 @@ class ServoReference(LeafSystem):
     :data:`ACCELERATION_PER_SPEED_LIMIT` × ``v_max`` and braking before the position limits;
     when the guard re-seeds differential IK it starts again from the guard's restart
     configuration at the measured velocity. Last, :func:`speed_limited` clips it against the
-    measured arm, so that the servo is never asked for more than ``v_max``. Once ``stop`` is set
-    it brings the arm to rest from its measured state, braking at that acceleration, and holds
-    it there.
+    measured arm, so that the servo is never asked for more than ``v_ref`` either: the rest up
+    to ``v_max`` (5% of the limits with differential IK's cap at 0.95) is headroom for what the
+    arm does beyond the speed its PD drives toward. With the reference's acceleration fed
+    forward (``desired_acceleration``, through the plant's inverse dynamics), that excess was at
+    most 1.0% of a limit away from contact over 40 s of the soak (seed 0; 0.6% on joints 1 to
+    4). With gravity alone fed forward it was up to 10.3% (joint 1) and 11.5% (joints 4 and 5)
+    over 300 s (seeds 0 and 1): the other joints' accelerations reach a joint through the
+    inertia matrix, which the PD alone corrects only once the joint is off its speed (with the
+    servo bounded at ``v_max``, joint 4 reached 1.046× and joint 1 1.002× of their limits with
+    nothing touching the arm). Joints the reference holds still (a cap of 0, the fingers) keep
+    ``v_max`` as the bound, so that the servo still holds them against a push. Once ``stop`` is
+    set it brings the arm to rest from its measured state, braking at that acceleration, and
+    holds it there.
 
     .. pydrake_system::
 
@@ -99,11 +115,14 @@ class ServoReference(LeafSystem):
         - stop
         output_ports:
         - desired_state
+        - desired_acceleration
 
     ``q_commanded`` (n) is differential IK's ``joint_positions``; ``use_robot_state`` (bool) and
     ``restart_state`` (2n) are the FollowingErrorGuard's outputs of those names;
     ``robot_state`` (2n) the measured [q, v]; ``stop`` (1) stops the arm once > 0.5 (the
-    JointLimitMonitor's ``stopped``); ``desired_state`` (2n) is the plant's desired state input.
+    JointLimitMonitor's ``stopped``); ``desired_state`` (2n) is the plant's desired state input;
+    ``desired_acceleration`` (n) the reference's acceleration over the current period, for the
+    servo's inverse-dynamics feed-forward.
     The reference's periods start every ``period`` from t = 0.
     """
 
@@ -112,8 +131,9 @@ class ServoReference(LeafSystem):
         """
         Args:
             period: the control period [s].
-            v_max: (n,) the joints' speed limits [rad/s], which the servo is never asked past.
-            v_ref: (n,) the reference's own speed cap (differential IK's) [rad/s], <= v_max.
+            v_max: (n,) the joints' speed limits [rad/s].
+            v_ref: (n,) the reference's own speed cap (differential IK's) [rad/s], <= v_max;
+                the servo is never asked past it (:func:`speed_limited`) where it is > 0.
             kp, kd: (n,) the servo's PD gains.
             lower, upper: (n,) the position limits the reference keeps (differential IK's).
         """
@@ -129,6 +149,8 @@ class ServoReference(LeafSystem):
             raise ValueError("ServoReference: need positive v_max, kp and kd and limits, one per "
                              "joint, and v_ref <= v_max")
         self._a_max = ACCELERATION_PER_SPEED_LIMIT * self._v_max
+        # The servo's bound: the reference's cap, or the limit for the joints held still.
+        self._v_servo = np.where(self._v_ref > 0.0, self._v_ref, self._v_max)
         self._q_commanded = self.DeclareVectorInputPort("q_commanded", self._n)
         self._use_robot_state = self.DeclareAbstractInputPort("use_robot_state",
                                                               AbstractValue.Make(False))
@@ -144,6 +166,7 @@ class ServoReference(LeafSystem):
         self._start = self.DeclareDiscreteState(4 * n + 2)
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
         self.DeclareVectorOutputPort("desired_state", 2 * n, self._calc_desired_state)
+        self.DeclareVectorOutputPort("desired_acceleration", n, self._calc_desired_acceleration)
 
     def set_initial_position(self, context: Context, q: np.ndarray) -> None:
         """Starts the reference at rest at ``q``."""
@@ -193,4 +216,9 @@ class ServoReference(LeafSystem):
         x = ramp_at(start["q"], start["v"], v1, (context.get_time() - start["t"]) / self._period,
                     self._period)
         output.SetFromVector(speed_limited(x, self._robot_state.Eval(context)[:self._n],
-                                           self._kp, self._kd, self._v_max))
+                                           self._kp, self._kd, self._v_servo))
+
+    def _calc_desired_acceleration(self, context: Context, output: BasicVector) -> None:
+        start = self._read(context)
+        v1 = self._end_velocity(start, self._q_commanded.Eval(context))
+        output.SetFromVector(ramp_acceleration(start["v"], v1, self._period))
