@@ -39,8 +39,31 @@ def solve_target_ik(plant: MultibodyPlant, ee_frame: str, q_seed: np.ndarray,
     return result.GetSolution(q) if result.is_success() else None
 
 
+#: Answers of :func:`reachable_targets` by (arm key, frame, seed, target): a study builds each
+#: scene once per user and condition, and the IK of its targets was a third of a trial's build.
+_REACHABLE: dict[tuple, bool] = {}
+#: Past this many answers the memo starts again (about 1 kB each).
+_MAX_REMEMBERED = 100_000
+
+
 def reachable_targets(plant: MultibodyPlant, ee_frame: str, q_seed: np.ndarray,
-                      p_WT: np.ndarray, R_WT: np.ndarray) -> np.ndarray:
-    """A (T,) bool mask of the targets for which IK from ``q_seed`` succeeds."""
-    return np.array([solve_target_ik(plant, ee_frame, q_seed, p, R) is not None
-                     for p, R in zip(p_WT, R_WT)], dtype=bool)
+                      p_WT: np.ndarray, R_WT: np.ndarray, arm_key: tuple | None = None
+                      ) -> np.ndarray:
+    """A (T,) bool mask of the targets for which IK from ``q_seed`` succeeds.
+
+    With ``arm_key``, something that identifies ``plant``'s kinematics and joint limits (its
+    model file and where it is welded), each answer is remembered for this process, so the
+    same arm asked about the same target again answers at once (IK is deterministic).
+    """
+    def reachable(p: np.ndarray, R: np.ndarray) -> bool:
+        if arm_key is None:
+            return solve_target_ik(plant, ee_frame, q_seed, p, R) is not None
+        key = (arm_key, ee_frame, np.asarray(q_seed, float).tobytes(),
+               np.asarray(p, float).tobytes(), np.asarray(R, float).tobytes())
+        if key not in _REACHABLE:
+            if len(_REACHABLE) >= _MAX_REMEMBERED:
+                _REACHABLE.clear()
+            _REACHABLE[key] = solve_target_ik(plant, ee_frame, q_seed, p, R) is not None
+        return _REACHABLE[key]
+
+    return np.array([reachable(p, R) for p, R in zip(p_WT, R_WT)], dtype=bool)

@@ -183,12 +183,16 @@ def _randomize_layout(plant: MultibodyPlant, scene_graph: SceneGraph, scenario: 
                                                           [x, y, z]))
 
 
+def _robot_url(scenario: Scenario) -> str:
+    """The model file the directives add the robot from."""
+    return next(d.add_model.file for d in scenario.directives
+                if d.add_model and d.add_model.name == scenario.robot.model_instance)
+
+
 def _make_control_plant(scenario: Scenario, X_WB: RigidTransform) -> MultibodyPlant:
     """The arm alone, welded where it stands in the scene, for kinematics and IK."""
     control_plant = MultibodyPlant(time_step=0.0)
-    url = next(d.add_model.file for d in scenario.directives
-               if d.add_model and d.add_model.name == scenario.robot.model_instance)
-    robot, = make_parser(control_plant).AddModels(url=url)
+    robot, = make_parser(control_plant).AddModels(url=_robot_url(scenario))
     control_plant.WeldFrames(control_plant.world_frame(),
                              control_plant.GetFrameByName(scenario.robot.base_frame, robot), X_WB)
     control_plant.Finalize()
@@ -276,8 +280,11 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None,
     ee_frame = plant.GetFrameByName(scenario.robot.ee_frame, robot)
     X_WB = plant.GetFrameByName(scenario.robot.base_frame, robot).CalcPoseInWorld(context)
     control_plant = _make_control_plant(scenario, X_WB)
+    # What IK's answers depend on besides the target: the arm's model and where it stands.
+    arm_key = (_robot_url(scenario), scenario.robot.base_frame, X_WB.GetAsMatrix4().tobytes())
     make_goals = functools.partial(_make_goals, plant, scene_graph, scenario=scenario,
-                                   instances=goal_instances, control_plant=control_plant, q0=q0)
+                                   instances=goal_instances, control_plant=control_plant, q0=q0,
+                                   arm_key=arm_key)
     goals = (_draw_reachable_layout(plant, scene_graph, scenario, goal_instances, make_goals)
              if scenario.layout.randomize else make_goals(context))
 
@@ -413,7 +420,7 @@ def _draw_reachable_layout(plant: MultibodyPlant, scene_graph: SceneGraph, scena
 
 def _make_goals(plant: MultibodyPlant, scene_graph: SceneGraph, context: Context, *,
                 scenario: Scenario, instances: list[ModelInstanceIndex],
-                control_plant: MultibodyPlant, q0: np.ndarray) -> list[Goal]:
+                control_plant: MultibodyPlant, q0: np.ndarray, arm_key: tuple) -> list[Goal]:
     geometries = [object_geometry(plant, scene_graph, i, context) for i in instances]
     goals, kept = [], []
     for g, (config, geometry) in enumerate(zip(scenario.goals, geometries)):
@@ -425,7 +432,7 @@ def _make_goals(plant: MultibodyPlant, scene_graph: SceneGraph, context: Context
         keep = np.all(way_in_clearances(p_WT, R_WT, others) > 0.0, axis=1)
         for p_W in (p_WT, pre_grasp_positions(p_WT, R_WT)):
             keep[keep] = reachable_targets(control_plant, scenario.robot.ee_frame, q0,
-                                           p_W[keep], R_WT[keep])
+                                           p_W[keep], R_WT[keep], arm_key)
         if not np.any(keep):
             raise UnreachableGoal(f"goal '{config.object}': none of its {len(p_WT)} grasp targets "
                                   "(with its pre-grasp) is reachable by the arm with the wrist "
