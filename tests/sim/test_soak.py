@@ -41,7 +41,9 @@ def test_random_use_breaches_nothing(report):
 def test_random_use_stays_within_the_speed_limits(report):
     # main's servo here (Drake's interpolator, no acceleration limit, the guard's re-seed
     # differentiated): 1.39x the limit in the trace, a joint over it in 7.5% of the ticks. Now
-    # only a joint struck by contact goes over, a few ticks, by up to 12% (here joint 3).
+    # only contact takes a joint over (the hand striking or slipping on the table, a few ticks
+    # in 300 s); in these 20 s none does (0.999 on joint 3, the hand on the table; 1.017 and
+    # 1.018 on joints 4 and 6 with gravity alone fed forward).
     assert max(report.speed_violations) <= 0.005 * report.ticks, format_report(report)
     assert max(report.max_speed_ratio) <= 1.25, format_report(report)
     # The same, independently of the monitor, from the trace's joint angles (a difference over

@@ -46,7 +46,8 @@ class JointLimitMonitor(LeafSystem):
     the servo is never asked for more than the limits, but contact can still drive a joint past
     them for a few milliseconds, which no command causes and a stop would not undo: the wrist
     pressed against the jar on the dense table reached 1.19×, random use striking the objects
-    1.12×. Faults of the command chain are far above it (the re-seed's velocity spikes this
+    1.12×, and with the servo's inverse-dynamics feed-forward (nothing past 0.945× away from
+    contact) the wrist's fingers dragged along the table 1.36× (joint 5, 300 s of soak). Faults of the command chain are far above it (the re-seed's velocity spikes this
     monitor was written against: 3 to 5× on the dense table and in long trials, 4.3× with the
     hand pushed along the table). A hand pressed onto the table edge until its fingers slip
     (hundreds of newtons) can also pass it, 1.53×: then it stops the arm. Every tick over
