@@ -281,3 +281,55 @@ def test_the_monitor_saw_what_the_test_saw(pressed_station):
 def test_a_bad_reference_is_refused():
     with pytest.raises(ValueError, match="kp"):
         ServoReference(PERIOD, V_MAX, V_REF, KP, np.zeros(2), LOWER, UPPER)
+
+
+@pytest.fixture(scope="module")
+def folded_station():
+    """The station alone, the twist that folds joint 4 at 0.5 rad/s at home held for 1.8 s: the
+    elbow folds at full speed into its lower limit, away from contact, the other joints turning
+    with it. Returns each arm joint's largest measured speed over its limit (every 2 ms step)
+    and joint 4's closest approach to its limit [rad]."""
+    from pydrake.multibody.tree import JacobianWrtVariable
+
+    logging.disable(logging.WARNING)
+    try:
+        scenario = load_scenario()
+        station = build_station(scenario)
+        plant = station.control_plant
+        context = plant.CreateDefaultContext()
+        plant.SetPositions(context, station.q0)
+        J = plant.CalcJacobianSpatialVelocity(
+            context, JacobianWrtVariable.kV, plant.GetFrameByName(scenario.robot.ee_frame),
+            [0, 0, 0], plant.world_frame(), plant.world_frame())
+        simulator = Simulator(station.diagram)
+        root = simulator.get_mutable_context()
+        station.initialize(root)
+        station.diagram.GetInputPort("V_WE_command").FixValue(root, J[:, 3] * -0.5)
+        v_max = plant.GetVelocityUpperLimits()[:7]
+        lower = plant.GetPositionLowerLimits()[3]
+        robot_state = station.diagram.GetOutputPort("robot_state")
+        ratio, gap = np.zeros(7), np.inf
+        for k in range(1, 901):
+            simulator.AdvanceTo(k * 0.002)
+            x = robot_state.Eval(root)
+            ratio = np.maximum(ratio, np.abs(x[10:17]) / v_max)
+            gap = min(gap, x[3] - lower)
+        return ratio, gap
+    finally:
+        logging.disable(logging.NOTSET)
+
+
+def test_away_from_contact_the_arm_keeps_the_speed_headroom(folded_station):
+    ratio, _ = folded_station
+    # Asked for at most 0.95 of the limits, with the inverse dynamics fed forward the arm does
+    # not exceed that by more than 1% of a limit (with gravity alone fed forward: 0.976 on
+    # joint 4 here, up to 1.046 in the soak).
+    assert np.all(ratio <= 0.96), ratio
+
+
+def test_folded_into_its_limit_the_elbow_stops_at_the_margin(folded_station):
+    _, gap = folded_station
+    # Differential IK's limits are 1° inside the joint's: the reference brakes to them, and the
+    # servo with the feed-forward stops there to within 0.001° (0.029° past it with gravity
+    # alone fed forward).
+    assert np.radians(1.0) - 1e-5 <= gap <= np.radians(1.0) + 1e-5
