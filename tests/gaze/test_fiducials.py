@@ -22,7 +22,6 @@ from pydrake.geometry import (
     MakeRenderEngineVtk,
     RenderCameraCore,
     RenderEngineVtkParams,
-    Sphere,
 )
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.parsing import ModelDirectives, ProcessModelDirectives
@@ -33,6 +32,7 @@ from pydrake.systems.sensors import CameraInfo
 from drake_sa.gaze import fiducials as F
 from drake_sa.sim.scenario import load_scenario
 from drake_sa.sim.station import make_parser
+from tests.sim.render_probe import sphere_on_axis
 
 # Pupil Core's world camera resolution: at 640×480 the far objects' 5 cm tags are too small to decode.
 WIDTH, HEIGHT, FOV_Y = 1280, 720, math.radians(60.0)
@@ -140,24 +140,9 @@ def scene() -> Scene:
 
 def test_vtk_render_principal_point() -> None:
     """A sphere on the optical axis renders centred on render_intrinsics' (cx, cy)."""
-    builder = DiagramBuilder()
-    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
-    scene_graph.AddRenderer("vtk", MakeRenderEngineVtk(RenderEngineVtkParams()))
-    plant.RegisterVisualGeometry(plant.world_body(), RigidTransform([0.0, 0.0, 1.0]),
-                                 Sphere(0.1), "ball", np.array([1.0, 0.0, 0.0, 1.0]))
-    plant.Finalize()
-    diagram = builder.Build()
-    context = diagram.CreateDefaultContext()
-    query = scene_graph.get_query_output_port().Eval(scene_graph.GetMyContextFromRoot(context))
-    info = camera_info()
-    color_camera, _ = render_cameras(info)
-    # The camera at the origin looking along world +z.
-    X_WC = RigidTransform()
-    rgba = query.RenderColorImage(color_camera, scene_graph.world_frame_id(), X_WC).data
-    v, u = np.nonzero((rgba[:, :, 0] > 100) & (rgba[:, :, 1] < 80))
-    assert len(u) > 1000
-    K = F.render_intrinsics(info.intrinsic_matrix())
-    np.testing.assert_allclose([u.mean(), v.mean()], K[:2, 2], atol=0.05)
+    measured = sphere_on_axis("vtk", WIDTH, HEIGHT, FOV_Y)
+    assert measured["pixels"] > 1000
+    np.testing.assert_allclose(measured["centroid"], measured["principal_point"], atol=0.05)
 
 
 # --- (a) detection against the known geometry ----------------------------------------------------

@@ -23,7 +23,10 @@ from drake_sa.sim.scenario import load_scenario
 SECONDS = 0.5
 
 
-def principal_point(renderer: str) -> None:
+def sphere_on_axis(renderer: str, width: int = 640, height: int = 480,
+                   fov_y_rad: float = np.radians(60.0)) -> dict:
+    """The pixel centroid of a sphere on the camera's optical axis, and the (cx, cy) of
+    ``render_intrinsics`` for the same camera."""
     from pydrake.geometry import ClippingRange, ColorRenderCamera, RenderCameraCore, Sphere
     from pydrake.math import RigidTransform
     from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
@@ -41,14 +44,15 @@ def principal_point(renderer: str) -> None:
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     query = scene_graph.get_query_output_port().Eval(scene_graph.GetMyContextFromRoot(context))
-    info = CameraInfo(640, 480, np.radians(60.0))
+    info = CameraInfo(width, height, fov_y_rad)
     core = RenderCameraCore(renderer, info, ClippingRange(0.05, 5.0), RigidTransform())
+    # The camera at the origin looking along world +z, at the sphere 1 m away.
     rgba = query.RenderColorImage(ColorRenderCamera(core, False), scene_graph.world_frame_id(),
                                   RigidTransform()).data
     v, u = np.nonzero((rgba[:, :, 0] > 100) & (rgba[:, :, 1] < 80))
     K = F.render_intrinsics(info.intrinsic_matrix())
-    print(json.dumps({"pixels": int(len(u)), "centroid": [float(u.mean()), float(v.mean())],
-                      "principal_point": K[:2, 2].tolist()}))
+    return {"pixels": int(len(u)), "centroid": [float(u.mean()), float(v.mean())],
+            "principal_point": K[:2, 2].tolist()}
 
 
 def trial(renderer: str, out: str) -> None:
@@ -76,4 +80,7 @@ def trial(renderer: str, out: str) -> None:
 
 
 if __name__ == "__main__":
-    {"trial": trial, "principal-point": principal_point}[sys.argv[1]](*sys.argv[2:])
+    if sys.argv[1] == "principal-point":
+        print(json.dumps(sphere_on_axis(sys.argv[2])))
+    else:
+        trial(*sys.argv[2:])
