@@ -337,6 +337,7 @@ COMMANDS: dict[str, Run | Check] = {
     # --- Speed -----------------------------------------------------------------------------
     "drake-sa bench [--json PATH] [--repeats N]": Check("about 45 s"),
     "drake-sa bench --renderer gl": Check("about 45 s, under an X display (xvfb-run -a)"),
+    "drake-sa bench --no-study": Check("about 30 s"),
     "drake-sa --help": Run("help", _check_top_help),
     # --- Real eye trackers, Real gaze (GAIPAT) ---------------------------------------------
     "drake-sa import gaipat SRC --out DIR [--participants ID,...]": Check(
