@@ -10,8 +10,9 @@ import json
 import logging
 import re
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from pydrake.geometry import Meshcat
@@ -74,15 +75,21 @@ class TrialResult:
     video: Path | None = None
     #: With gaze: the likelihood's inputs as an episode (image px), its event the final goal.
     episode: Episode | None = None
+    #: What ``run_trial``'s ``inspect`` returned (None without one).
+    inspected: Any = None
 
 
 def run_trial(scenario: Scenario, condition: str = "teleop", meshcat: Meshcat | None = None,
               realtime_rate: float = 0.0, video_path: Path | None = None,
-              progress: bool = False) -> TrialResult:
+              progress: bool = False,
+              inspect: Callable[[TrialDiagram, Context, int, float | None], Any] | None = None
+              ) -> TrialResult:
     """Simulates one trial until success or the time limit and returns its metrics and trace.
 
     ``progress`` reports simulated time, the real-time factor and an ETA on standard error
-    once the run has taken two seconds (short runs print nothing).
+    once the run has taken two seconds (short runs print nothing). ``inspect``, called with the
+    trial, its finished context, the final goal's index and the success time (None without
+    one), reads what the metrics do not keep; its answer is the result's ``inspected``.
     """
     trial = build_diagram(scenario, condition, meshcat, video_path)
     station = trial.station
@@ -192,7 +199,9 @@ def run_trial(scenario: Scenario, condition: str = "teleop", meshcat: Meshcat | 
         end = outcome["success_time"] if outcome["success_time"] is not None else context.get_time()
         episode = gaze_episode(logs, [g.name for g in station.goals], final_goal, end,
                                trial.gaze.sigma_px, scenario.seed, condition)
-    return TrialResult(metrics, header, trace, video, episode)
+    inspected = (None if inspect is None
+                 else inspect(trial, context, final_goal, outcome["success_time"]))
+    return TrialResult(metrics, header, trace, video, episode, inspected)
 
 
 def joint_limit_metrics(monitor: JointLimitMonitor, root_context: Context) -> dict:

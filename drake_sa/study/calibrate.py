@@ -20,8 +20,7 @@ The joystick's figure is the target the joystick user is calibrated to (diagrams
 
 The eye trials run here rather than through :func:`drake_sa.study.run.run_study` because they
 need the eyes' per-frame labels, which a trial's metrics do not keep: :func:`run_labelled_trial`
-simulates the trial diagram of :func:`drake_sa.sim.diagram.build_diagram` to the same end
-(success or the time limit) as :func:`drake_sa.sim.trial.run_trial`.
+runs :func:`drake_sa.sim.trial.run_trial` and reads them from the finished trial.
 """
 
 from __future__ import annotations
@@ -42,9 +41,7 @@ import numpy as np
 
 from drake_sa.common.paths import DIAGRAMS_DIR
 from drake_sa.evaluation.contact_gaze import GAP_S, MARGIN_CM, WINDOW_S, episode_contact_gaze
-from drake_sa.evaluation.metrics import fixation_goal_share
 from drake_sa.evaluation.statistics import describe
-from drake_sa.humans.eye_params import TARGETS as FIXATION_TARGETS
 from drake_sa.humans.eye_params import GazeLabel
 from drake_sa.sim.scenario import load_scenario
 from drake_sa.study.gaze_at_contact import (
@@ -169,77 +166,33 @@ def eye_hand_lead(times: np.ndarray, labels: np.ndarray, arrival: float) -> floa
 
 
 def run_labelled_trial(scenario, condition: str = EYES_CONDITION) -> dict:
-    """Simulates one trial as :func:`drake_sa.sim.trial.run_trial` does (to success or the time
-    limit) and returns its eyes' figures: success, the arrival time, the share of fixations on
-    the goal (as the trial's metrics count it) and the eye–hand lead; and ``episode``, its gaze
-    on the table plane up to the arrival
-    (:func:`~drake_sa.study.gaze_at_contact.trial_table_episode`; None if it did not arrive)."""
-    from pydrake.systems.analysis import Simulator
-    from pydrake.systems.framework import EventStatus
+    """Runs one trial (:func:`drake_sa.sim.trial.run_trial`, to success or the time limit) and
+    returns its eyes' figures: success, the arrival time, the share of fixations on the goal (as
+    the trial's metrics count it) and the eye–hand lead; and ``episode``, its gaze on the table
+    plane up to the arrival (:func:`~drake_sa.study.gaze_at_contact.trial_table_episode`; None
+    if it did not arrive)."""
+    from drake_sa.sim.trial import run_trial
 
-    from drake_sa.evaluation.metrics import at_goal
-    from drake_sa.sim.diagram import build_diagram
-
-    trial = build_diagram(scenario, condition)
-    if "gaze_label" not in trial.logs:
-        raise ValueError(f"condition {condition} has no simulated eyes")
-    station = trial.station
-    simulator = Simulator(trial.diagram)
-    context = simulator.get_mutable_context()
-    station.initialize(context)
-    station_context = station.diagram.GetMyContextFromRoot(context)
-    X_WE_port = station.diagram.GetOutputPort("X_WE")
-    plant_context = station.plant.GetMyContextFromRoot(context)
-    user = trial.diagram.GetSubsystemByName("user")
-    user_context = user.GetMyContextFromRoot(context)
-    outcome = {"arrival": None, "goal": trial.true_goal}
-
-    def monitor(root_context):
-        if not np.all(np.isfinite(station.plant.GetPositionsAndVelocities(plant_context))):
-            return EventStatus.ReachedTermination(trial.diagram, "the simulation went NaN")
-        goal = int(user.GetOutputPort("goal").Eval(user_context)[0])
-        outcome["goal"] = goal
-        X_WE = X_WE_port.Eval(station_context)
-        if at_goal(X_WE.translation(), X_WE.rotation().matrix(), station.goals[goal].p_WT,
-                   station.goals[goal].R_WT, scenario.success_distance, scenario.success_angle):
-            outcome["arrival"] = root_context.get_time()
-            return EventStatus.ReachedTermination(trial.diagram, "the hand reached its goal")
-        return EventStatus.Succeeded()
-
-    simulator.set_monitor(monitor)
-    drake_log = logging.getLogger("drake")
-    quiet = _DropDiffIkLines()
-    drake_log.addFilter(quiet)
-    try:
-        simulator.Initialize()
-        simulator.AdvanceTo(scenario.duration)
-    finally:
-        drake_log.removeFilter(quiet)
-    log = trial.logs["gaze_label"].FindLog(context)
-    labels = log.data()[0].astype(int)
-    times = log.sample_times()
-    share = fixation_goal_share(labels, int(GazeLabel.GOAL), tuple(int(t) for t in
-                                                                   FIXATION_TARGETS))
-    arrival = outcome["arrival"]
-    episode = None
-    if arrival is not None:  # gaze on the table plane up to the contact (gaze_at_contact)
+    def eyes(trial, context, goal: int, arrival: float | None) -> dict:
+        if "gaze_label" not in trial.logs:
+            raise ValueError(f"condition {condition} has no simulated eyes")
+        log = trial.logs["gaze_label"].FindLog(context)
+        labels, times = log.data()[0].astype(int), log.sample_times()
+        if arrival is None:
+            return {"arrival_s": None, "eye_hand_lead_s": None, "episode": None}
+        # Gaze on the table plane up to the contact (gaze_at_contact).
         episode = trial_table_episode(
-            trial, context, outcome["goal"], arrival, name=f"{condition}_seed{scenario.seed}",
+            trial, context, goal, arrival, name=f"{condition}_seed{scenario.seed}",
             metadata={"source": "drake-sa calibrate",
                       "description": "simulated gaze and object tops on the table plane (cm); "
                                      "one event: the hand's arrival at its goal"})
-    return {"success": arrival is not None, "arrival_s": arrival,
-            "goal": station.goals[outcome["goal"]].name,
-            "goal_fixation_share": share,
-            "eye_hand_lead_s": None if arrival is None else eye_hand_lead(times, labels, arrival),
-            "episode": episode}
+        return {"arrival_s": arrival, "eye_hand_lead_s": eye_hand_lead(times, labels, arrival),
+                "episode": episode}
 
-
-class _DropDiffIkLines(logging.Filter):
-    """Drake's differential-IK status lines (run_trial counts them; here they are only noise)."""
-
-    def filter(self, record: logging.LogRecord) -> bool:
-        return "Differential IK" not in record.getMessage()
+    result = run_trial(scenario, condition, inspect=eyes)
+    m = result.metrics
+    return {"success": m["success"], "goal": m["goal"],
+            "goal_fixation_share": m["goal_fixation_share"], **result.inspected}
 
 
 _SCENARIOS: dict[Path, object] = {}
