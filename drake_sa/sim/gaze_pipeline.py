@@ -11,7 +11,7 @@ import dataclasses
 from pathlib import Path
 
 import numpy as np
-from pydrake.geometry import Box, Meshcat
+from pydrake.geometry import Meshcat
 from pydrake.systems.framework import DiagramBuilder, OutputPort
 
 from drake_sa.gaze.fiducials import (
@@ -30,7 +30,7 @@ from drake_sa.gaze.systems.recorded_gaze import RecordedPupilGaze
 from drake_sa.humans.eye_params import params_with
 from drake_sa.humans.systems.simulated_eyes import SimulatedEyes
 from drake_sa.sim.scenario import Scenario
-from drake_sa.sim.station import Station
+from drake_sa.sim.station import Station, table_top
 from drake_sa.sim.systems.gaze_display import GazeDisplay
 from drake_sa.sim.systems.gaze_heatmap_recorder import GazeHeatmapRecorder
 
@@ -56,22 +56,6 @@ class GazePorts:
     sigma_px: float | None = None
 
 
-def table_top(station: Station) -> tuple[np.ndarray, np.ndarray]:
-    """Centre (3,) of the table top's upper face and its half extents (2,) in x and y."""
-    plant, inspector = station.plant, station.scene_graph.model_inspector()
-    context = plant.CreateDefaultContext()
-    table = plant.GetModelInstanceByName("table")
-    body = plant.get_body(plant.GetBodyIndices(table)[0])
-    for geometry_id in plant.GetCollisionGeometriesForBody(body):
-        shape = inspector.GetShape(geometry_id)
-        if inspector.GetName(geometry_id).split("::")[-1] == "top" and isinstance(shape, Box):
-            X_WG = plant.EvalBodyPoseInWorld(context, body) @ inspector.GetPoseInFrame(
-                geometry_id)
-            size = np.array(shape.size())
-            return X_WG.translation() + [0, 0, size[2] / 2], size[:2] / 2
-    raise ValueError("the table model has no box collision geometry named 'top'")
-
-
 @dataclasses.dataclass
 class _GazeSource:
     """Where the gaze and the world image come from: the simulated head, or a recording."""
@@ -92,7 +76,7 @@ def _simulated_source(builder: DiagramBuilder, scenario: Scenario, station: Stat
     """The simulated eyes on the head, and the gaze camera that reads them."""
     gaze, plant, station_diagram = scenario.gaze, station.plant, station.diagram
     period, K = 1.0 / gaze.fps, station.camera_K
-    center, half = table_top(station)
+    center, half = table_top(station.plant, station.scene_graph)
     arm = [int(plant.GetBodyByName(link, station.robot).index()) for link in ARM_FIXATION_LINKS]
     eyes = builder.AddNamedSystem("eyes", SimulatedEyes(
         params_with(dict(gaze.user)), true_goal, p_WO, center, half, scenario.seed, period,

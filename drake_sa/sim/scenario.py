@@ -78,6 +78,12 @@ class RobotConfig:
     #: differential IK starts again from the measured configuration. Our choice: twice the
     #: largest following error of unobstructed reaches (0.05 rad on the default scene).
     max_following_error: float = 0.1
+    #: The hand's collision geometry is kept this far above the table top [m]: the commanded
+    #: end-effector pose is lifted where the hand would reach lower (a protection zone, as the
+    #: JACO's firmware offers), and so are grasps that would put the open fingers into the table.
+    #: Our choice: 5 mm, so the fingers still reach 7 mm down the side of a 12 mm phone from
+    #: above. null: no protection zone (the hand can be pressed into the table).
+    table_clearance: typing.Optional[float] = 0.005
 
 
 
@@ -302,6 +308,7 @@ RANGES: typing.Dict[str, Range] = {
     "robot.kd[]": Range(0.0, 2e3, "N·m·s/rad", "the shipped gains are 0.2 to 80"),
     "robot.velocity_limit_fraction": Range(0.0, 1.0, "", "of the joints' speed limits", True),
     "robot.max_following_error": Range(0.0, math.pi, "rad", lo_open=True),
+    "robot.table_clearance": Range(0.0, 0.2, "m", "a hand's width above the table at most"),
     "user.linear_gain": Range(0.0, 1000.0, "1/m", "full deflection at 1 mm of error", True),
     "user.angular_gain": Range(0.0, 1000.0, "1/rad", "full deflection at 1 mrad of error", True),
     "user.rationality": Range(0.0, math.inf, "", ".inf is an optimal user"),

@@ -15,12 +15,14 @@ import typing
 import numpy as np
 from pydrake.geometry import (
     Box,
+    Capsule,
     Cylinder,
     Meshcat,
     MeshcatVisualizer,
     MeshcatVisualizerParams,
     Role,
     SceneGraph,
+    Sphere,
 )
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.inverse_kinematics import (
@@ -45,6 +47,14 @@ from drake_sa.common.paths import MODELS_DIR
 from drake_sa.common.seeding import random_stream
 from drake_sa.errors import ScenarioError, UnreachableGoal
 from drake_sa.humans.systems.head_pose_source import HeadPoseSource
+from drake_sa.sim.hand_hull import (
+    HandHull,
+    box_shape,
+    capsule_shape,
+    cylinder_shape,
+    lift_above,
+    sphere_shape,
+)
 from drake_sa.sim.reachability import reachable_targets
 from drake_sa.sim.scenario import Scenario
 from drake_sa.sim.systems.end_effector_pose import EndEffectorPose
@@ -143,6 +153,67 @@ def object_geometry(plant: MultibodyPlant, scene_graph: SceneGraph,
             else plant.GetDefaultFloatingBaseBodyPose(body))
     X_WG = X_WB @ X_BG
     return ObjectGeometry(kind, size, X_WG.translation().copy(), X_WG.rotation().matrix().copy())
+
+
+def table_top(plant: MultibodyPlant, scene_graph: SceneGraph) -> tuple[np.ndarray, np.ndarray]:
+    """Centre (3,) of the table top's upper face and its half extents (2,) in x and y."""
+    inspector = scene_graph.model_inspector()
+    context = plant.CreateDefaultContext()
+    table = plant.GetModelInstanceByName("table")
+    body = plant.get_body(plant.GetBodyIndices(table)[0])
+    for geometry_id in plant.GetCollisionGeometriesForBody(body):
+        shape = inspector.GetShape(geometry_id)
+        if inspector.GetName(geometry_id).split("::")[-1] == "top" and isinstance(shape, Box):
+            X_WG = plant.EvalBodyPoseInWorld(context, body) @ inspector.GetPoseInFrame(
+                geometry_id)
+            size = np.array(shape.size())
+            return X_WG.translation() + [0, 0, size[2] / 2], size[:2] / 2
+    raise ScenarioError("directives: the table model has no box collision geometry named 'top'")
+
+
+def _hand_bodies(plant: MultibodyPlant, body: Body) -> list[Body]:
+    """The bodies welded to ``body`` (the end effector's: the last link) and every body beyond
+    them in the kinematic tree (the fingers)."""
+    bodies, grew = list(plant.GetBodiesWeldedTo(body)), True
+    while grew:
+        grew = False
+        for index in plant.GetJointIndices(body.model_instance()):
+            joint = plant.get_joint(index)
+            if joint.parent_body() in bodies and joint.child_body() not in bodies:
+                bodies.append(joint.child_body())
+                grew = True
+    return bodies
+
+
+def hand_hull(plant: MultibodyPlant, scene_graph: SceneGraph, ee_frame_name: str,
+              robot: ModelInstanceIndex) -> HandHull:
+    """The collision shapes of the hand (the last link and the fingers), in E, with the fingers
+    where they start (differential IK holds them there)."""
+    inspector = scene_graph.model_inspector()
+    context = plant.CreateDefaultContext()
+    frame_E = plant.GetFrameByName(ee_frame_name, robot)
+    parts = []
+    for body in _hand_bodies(plant, frame_E.body()):
+        X_EB = plant.CalcRelativeTransform(context, frame_E, body.body_frame())
+        for geometry_id in plant.GetCollisionGeometriesForBody(body):
+            X_EG = X_EB @ inspector.GetPoseInFrame(geometry_id)
+            R, p, shape = X_EG.rotation().matrix(), X_EG.translation(), inspector.GetShape(
+                geometry_id)
+            if isinstance(shape, Box):
+                parts.append(box_shape(R, p, np.array(shape.size())))
+            elif isinstance(shape, Capsule):
+                parts.append(capsule_shape(R, p, shape.radius(), shape.length()))
+            elif isinstance(shape, Cylinder):
+                parts.append(cylinder_shape(R, p, shape.radius(), shape.length()))
+            elif isinstance(shape, Sphere):
+                parts.append(sphere_shape(p, shape.radius()))
+            else:
+                raise ScenarioError(
+                    f"robot.table_clearance: the hand's collision geometry "
+                    f"'{inspector.GetName(geometry_id)}' is a {type(shape).__name__}; the "
+                    "protection zone supports Box, Capsule, Cylinder and Sphere (set "
+                    "robot.table_clearance: null to go without it)")
+    return HandHull.concatenate(parts)
 
 
 #: The arm's joints (then the fingers, which differential IK holds where they start).
@@ -280,11 +351,15 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None,
     ee_frame = plant.GetFrameByName(scenario.robot.ee_frame, robot)
     X_WB = plant.GetFrameByName(scenario.robot.base_frame, robot).CalcPoseInWorld(context)
     control_plant = _make_control_plant(scenario, X_WB)
+    floor = None  # (the hand's shapes in E, the lowest height they may reach in the world)
+    if scenario.robot.table_clearance is not None and plant.HasModelInstanceNamed("table"):
+        floor = (hand_hull(plant, scene_graph, scenario.robot.ee_frame, robot),
+                 float(table_top(plant, scene_graph)[0][2] + scenario.robot.table_clearance))
     # What IK's answers depend on besides the target: the arm's model and where it stands.
     arm_key = (_robot_url(scenario), scenario.robot.base_frame, X_WB.GetAsMatrix4().tobytes())
     make_goals = functools.partial(_make_goals, plant, scene_graph, scenario=scenario,
                                    instances=goal_instances, control_plant=control_plant, q0=q0,
-                                   arm_key=arm_key)
+                                   arm_key=arm_key, floor=floor)
     goals = (_draw_reachable_layout(plant, scene_graph, scenario, goal_instances, make_goals)
              if scenario.layout.randomize else make_goals(context))
 
@@ -294,7 +369,7 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None,
         control_plant.GetFrameByName(scenario.robot.ee_frame), period,
         _diff_ik_parameters(control_plant, scenario, q0)))
     twist_to_pose = builder.AddNamedSystem("twist_to_pose", TwistToPoseTarget(
-        control_plant, "world", scenario.robot.ee_frame, period))
+        control_plant, "world", scenario.robot.ee_frame, period, floor))
     builder.Connect(twist_to_pose.GetOutputPort("X_AE_desired"),
                     diff_ik.GetInputPort("X_AE_desired"))
     builder.Connect(diff_ik.GetOutputPort("joint_positions"),
@@ -420,11 +495,17 @@ def _draw_reachable_layout(plant: MultibodyPlant, scene_graph: SceneGraph, scena
 
 def _make_goals(plant: MultibodyPlant, scene_graph: SceneGraph, context: Context, *,
                 scenario: Scenario, instances: list[ModelInstanceIndex],
-                control_plant: MultibodyPlant, q0: np.ndarray, arm_key: tuple) -> list[Goal]:
+                control_plant: MultibodyPlant, q0: np.ndarray, arm_key: tuple,
+                floor: tuple[HandHull, float] | None) -> list[Goal]:
     geometries = [object_geometry(plant, scene_graph, i, context) for i in instances]
     goals, kept = [], []
     for g, (config, geometry) in enumerate(zip(scenario.goals, geometries)):
         p_WT, R_WT = grasp_targets(geometry, config.grasp, config.num_side_grasps)
+        if floor is not None:
+            # A grasp low on a short object would put the open fingers into the table (the
+            # cup's side grasps by 5 mm, the phone's top grasp by 1 mm): it is raised to where
+            # the protection zone lets the hand go.
+            p_WT = lift_above(floor[0], R_WT, p_WT, floor[1])
         # A grasp counts when the wrist gets into it past the other goals' objects (a neighbour
         # where the wrist must be jams the hand, or is bulldozed aside), and the arm reaches it
         # and the pre-grasp it is approached from.

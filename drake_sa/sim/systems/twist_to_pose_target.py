@@ -9,6 +9,8 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Context, LeafSystem
 
+from drake_sa.sim.hand_hull import HandHull, lift_above
+
 
 class TwistToPoseTarget(LeafSystem):
     """Integrates the commanded twist one step ahead of the commanded configuration.
@@ -17,6 +19,11 @@ class TwistToPoseTarget(LeafSystem):
     step. Anchoring it to the commanded configuration, not to an integrated pose, means a twist
     the arm cannot follow (a joint limit, a singularity) never winds up into a target that
     runs away, and a zero twist holds the arm exactly where it was commanded.
+
+    With a ``floor`` (the hand's collision shapes in E, and a height in A) the target is then
+    raised just enough that no part of the hand is below that height: a protection zone over
+    the table, so a twist into the table slides the hand along above it instead of pressing
+    it in (see :mod:`drake_sa.sim.hand_hull`).
 
     .. pydrake_system::
 
@@ -32,8 +39,9 @@ class TwistToPoseTarget(LeafSystem):
     """
 
     def __init__(self, plant: MultibodyPlant, frame_A_name: str, frame_E_name: str,
-                 time_step: float):
+                 time_step: float, floor: tuple[HandHull, float] | None = None):
         super().__init__()
+        self._floor = floor
         self._plant = plant
         self._plant_context = plant.CreateDefaultContext()
         self._frame_A = (plant.world_frame() if frame_A_name == "world"
@@ -54,4 +62,8 @@ class TwistToPoseTarget(LeafSystem):
         angle = np.linalg.norm(w_dt)
         R_step = (RotationMatrix(AngleAxis(angle, w_dt / angle)) if angle > 1e-12
                   else RotationMatrix())
-        output.set_value(RigidTransform(R_step @ X_AE.rotation(), X_AE.translation() + v_dt))
+        R_AE = (R_step @ X_AE.rotation()).matrix()
+        p_AE = X_AE.translation() + v_dt
+        if self._floor is not None:
+            p_AE = lift_above(self._floor[0], R_AE, p_AE, self._floor[1])
+        output.set_value(RigidTransform(RotationMatrix(R_AE), p_AE))
