@@ -78,11 +78,12 @@ class RobotConfig:
     #: differential IK starts again from the measured configuration. Our choice: twice the
     #: largest following error of unobstructed reaches (0.05 rad on the default scene).
     max_following_error: float = 0.1
-    #: The hand's collision geometry is kept this far above the table top [m]: the commanded
-    #: end-effector pose is lifted where the hand would reach lower (a protection zone, as the
-    #: JACO's firmware offers), and so are grasps that would put the open fingers into the table.
-    #: Our choice: 5 mm, so the fingers still reach 7 mm down the side of a 12 mm phone from
-    #: above. null: no protection zone (the hand can be pressed into the table).
+    #: The arm's collision geometry is kept this far above the table top [m] (a protection
+    #: zone, as the JACO's firmware offers for its hand): the commanded end-effector pose is
+    #: lifted where the hand would reach lower, the commanded twist loses what would bring the
+    #: elbow or wrist down on the table, and grasps that would put the open fingers into it are
+    #: raised. Our choice: 5 mm, so the fingers still reach 7 mm down the side of a 12 mm phone
+    #: from above. null: no protection zone (the arm can be pressed into the table).
     table_clearance: typing.Optional[float] = 0.005
 
 

@@ -31,7 +31,13 @@ from pydrake.multibody.inverse_kinematics import (
 )
 from pydrake.multibody.parsing import ModelDirectives, Parser, ProcessModelDirectives
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
-from pydrake.multibody.tree import Body, JointActuatorIndex, ModelInstanceIndex, PdControllerGains
+from pydrake.multibody.tree import (
+    Body,
+    Frame,
+    JointActuatorIndex,
+    ModelInstanceIndex,
+    PdControllerGains,
+)
 from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 
@@ -47,12 +53,13 @@ from drake_sa.common.paths import MODELS_DIR
 from drake_sa.common.seeding import random_stream
 from drake_sa.errors import ScenarioError, UnreachableGoal
 from drake_sa.humans.systems.head_pose_source import HeadPoseSource
-from drake_sa.sim.hand_hull import (
-    HandHull,
+from drake_sa.sim.hull import (
+    Hull,
     box_shape,
     capsule_shape,
     cylinder_shape,
     lift_above,
+    lowest_point_height,
     sphere_shape,
 )
 from drake_sa.sim.reachability import reachable_targets
@@ -61,7 +68,7 @@ from drake_sa.sim.systems.end_effector_pose import EndEffectorPose
 from drake_sa.sim.systems.following_error_guard import FollowingErrorGuard
 from drake_sa.sim.systems.joint_limit_monitor import JointLimitMonitor
 from drake_sa.sim.systems.servo_reference import ServoReference
-from drake_sa.sim.systems.twist_to_pose_target import TwistToPoseTarget
+from drake_sa.sim.systems.twist_to_pose_target import ProtectionZone, TwistToPoseTarget
 from drake_sa.sim.world_camera import add_world_camera, world_camera_intrinsics
 
 _log = logging.getLogger(__name__)
@@ -185,19 +192,16 @@ def _hand_bodies(plant: MultibodyPlant, body: Body) -> list[Body]:
     return bodies
 
 
-def hand_hull(plant: MultibodyPlant, scene_graph: SceneGraph, ee_frame_name: str,
-              robot: ModelInstanceIndex) -> HandHull:
-    """The collision shapes of the hand (the last link and the fingers), in E, with the fingers
-    where they start (differential IK holds them there)."""
+def collision_hull(plant: MultibodyPlant, scene_graph: SceneGraph, bodies: list[Body],
+                   frame_F: Frame, context: Context) -> Hull:
+    """The collision shapes of ``bodies`` in frame F, posed at ``context``."""
     inspector = scene_graph.model_inspector()
-    context = plant.CreateDefaultContext()
-    frame_E = plant.GetFrameByName(ee_frame_name, robot)
     parts = []
-    for body in _hand_bodies(plant, frame_E.body()):
-        X_EB = plant.CalcRelativeTransform(context, frame_E, body.body_frame())
+    for body in bodies:
+        X_FB = plant.CalcRelativeTransform(context, frame_F, body.body_frame())
         for geometry_id in plant.GetCollisionGeometriesForBody(body):
-            X_EG = X_EB @ inspector.GetPoseInFrame(geometry_id)
-            R, p, shape = X_EG.rotation().matrix(), X_EG.translation(), inspector.GetShape(
+            X_FG = X_FB @ inspector.GetPoseInFrame(geometry_id)
+            R, p, shape = X_FG.rotation().matrix(), X_FG.translation(), inspector.GetShape(
                 geometry_id)
             if isinstance(shape, Box):
                 parts.append(box_shape(R, p, np.array(shape.size())))
@@ -209,11 +213,44 @@ def hand_hull(plant: MultibodyPlant, scene_graph: SceneGraph, ee_frame_name: str
                 parts.append(sphere_shape(p, shape.radius()))
             else:
                 raise ScenarioError(
-                    f"robot.table_clearance: the hand's collision geometry "
+                    f"robot.table_clearance: the arm's collision geometry "
                     f"'{inspector.GetName(geometry_id)}' is a {type(shape).__name__}; the "
                     "protection zone supports Box, Capsule, Cylinder and Sphere (set "
                     "robot.table_clearance: null to go without it)")
-    return HandHull.concatenate(parts)
+    return Hull.concatenate(parts)
+
+
+def hand_hull(plant: MultibodyPlant, scene_graph: SceneGraph, ee_frame_name: str,
+              robot: ModelInstanceIndex) -> Hull:
+    """The collision shapes of the hand (the last link and the fingers), in E, with the fingers
+    where they start (differential IK holds them there)."""
+    frame_E = plant.GetFrameByName(ee_frame_name, robot)
+    return collision_hull(plant, scene_graph, _hand_bodies(plant, frame_E.body()), frame_E,
+                          plant.CreateDefaultContext())
+
+
+def protection_zone(plant: MultibodyPlant, scene_graph: SceneGraph, scenario: Scenario,
+                    robot: ModelInstanceIndex) -> ProtectionZone | None:
+    """The zone that keeps the arm ``robot.table_clearance`` above the table top (None without
+    a clearance or a table). Besides the hand it protects every other link of the arm with
+    collision geometry whose lowest point starts above that height (the base and the
+    shoulder, at the table's height where the arm is mounted, cannot come down on it)."""
+    if scenario.robot.table_clearance is None or not plant.HasModelInstanceNamed("table"):
+        return None
+    z_min = float(table_top(plant, scene_graph)[0][2] + scenario.robot.table_clearance)
+    context = plant.CreateDefaultContext()
+    hand = _hand_bodies(plant, plant.GetFrameByName(scenario.robot.ee_frame, robot).body())
+    links = {}
+    for index in plant.GetBodyIndices(robot):
+        body = plant.get_body(index)
+        if body in hand or not plant.GetCollisionGeometriesForBody(body):
+            continue
+        hull = collision_hull(plant, scene_graph, [body], body.body_frame(), context)
+        X_WL = body.EvalPoseInWorld(context)
+        if lowest_point_height(hull, X_WL.rotation().matrix(), X_WL.translation()) > z_min:
+            links[body.name()] = hull
+    return ProtectionZone(hand_hull(plant, scene_graph, scenario.robot.ee_frame, robot), links,
+                          z_min)
 
 
 #: The arm's joints (then the fingers, which differential IK holds where they start).
@@ -351,15 +388,12 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None,
     ee_frame = plant.GetFrameByName(scenario.robot.ee_frame, robot)
     X_WB = plant.GetFrameByName(scenario.robot.base_frame, robot).CalcPoseInWorld(context)
     control_plant = _make_control_plant(scenario, X_WB)
-    floor = None  # (the hand's shapes in E, the lowest height they may reach in the world)
-    if scenario.robot.table_clearance is not None and plant.HasModelInstanceNamed("table"):
-        floor = (hand_hull(plant, scene_graph, scenario.robot.ee_frame, robot),
-                 float(table_top(plant, scene_graph)[0][2] + scenario.robot.table_clearance))
+    zone = protection_zone(plant, scene_graph, scenario, robot)
     # What IK's answers depend on besides the target: the arm's model and where it stands.
     arm_key = (_robot_url(scenario), scenario.robot.base_frame, X_WB.GetAsMatrix4().tobytes())
     make_goals = functools.partial(_make_goals, plant, scene_graph, scenario=scenario,
                                    instances=goal_instances, control_plant=control_plant, q0=q0,
-                                   arm_key=arm_key, floor=floor)
+                                   arm_key=arm_key, zone=zone)
     goals = (_draw_reachable_layout(plant, scene_graph, scenario, goal_instances, make_goals)
              if scenario.layout.randomize else make_goals(context))
 
@@ -369,7 +403,8 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None,
         control_plant.GetFrameByName(scenario.robot.ee_frame), period,
         _diff_ik_parameters(control_plant, scenario, q0)))
     twist_to_pose = builder.AddNamedSystem("twist_to_pose", TwistToPoseTarget(
-        control_plant, "world", scenario.robot.ee_frame, period, floor))
+        control_plant, "world", scenario.robot.ee_frame, period, zone, ARM_JOINTS,
+        (q0, np.diag(diff_ik.get_parameters().get_joint_centering_gain()))))
     builder.Connect(twist_to_pose.GetOutputPort("X_AE_desired"),
                     diff_ik.GetInputPort("X_AE_desired"))
     builder.Connect(diff_ik.GetOutputPort("joint_positions"),
@@ -496,16 +531,16 @@ def _draw_reachable_layout(plant: MultibodyPlant, scene_graph: SceneGraph, scena
 def _make_goals(plant: MultibodyPlant, scene_graph: SceneGraph, context: Context, *,
                 scenario: Scenario, instances: list[ModelInstanceIndex],
                 control_plant: MultibodyPlant, q0: np.ndarray, arm_key: tuple,
-                floor: tuple[HandHull, float] | None) -> list[Goal]:
+                zone: ProtectionZone | None) -> list[Goal]:
     geometries = [object_geometry(plant, scene_graph, i, context) for i in instances]
     goals, kept = [], []
     for g, (config, geometry) in enumerate(zip(scenario.goals, geometries)):
         p_WT, R_WT = grasp_targets(geometry, config.grasp, config.num_side_grasps)
-        if floor is not None:
+        if zone is not None:
             # A grasp low on a short object would put the open fingers into the table (the
             # cup's side grasps by 5 mm, the phone's top grasp by 1 mm): it is raised to where
             # the protection zone lets the hand go.
-            p_WT = lift_above(floor[0], R_WT, p_WT, floor[1])
+            p_WT = lift_above(zone.hand, R_WT, p_WT, zone.z_min)
         # A grasp counts when the wrist gets into it past the other goals' objects (a neighbour
         # where the wrist must be jams the hand, or is bulldozed aside), and the arm reaches it
         # and the pre-grasp it is approached from.

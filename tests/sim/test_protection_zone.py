@@ -1,26 +1,29 @@
 """The protection zone over the table: the hand's support functions, the grasps it lifts, and
 the hand driven straight down into the table."""
 
+import dataclasses
 import logging
 
 import numpy as np
 import pytest
-from pydrake.math import RollPitchYaw
+from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.analysis import Simulator
 
-from drake_sa.sim.hand_hull import (
-    HandHull,
+from drake_sa.sim.hull import (
+    Hull,
     box_shape,
     capsule_shape,
     cylinder_shape,
     lift_above,
+    limit_descent,
     lowest_point_height,
     sphere_shape,
     support,
+    support_point,
 )
 from drake_sa.sim.reachability import solve_target_ik
 from drake_sa.sim.scenario import load_scenario
-from drake_sa.sim.station import build_station, hand_hull, table_top
+from drake_sa.sim.station import build_station, hand_hull, protection_zone, table_top
 
 DOWN = np.array([0.0, 0.0, -1.0])
 
@@ -45,7 +48,7 @@ def test_support_of_each_shape_by_hand():
 
 
 def test_lift_raises_only_what_reaches_below_the_floor():
-    hull = HandHull.concatenate([sphere_shape(np.array([0, 0, 0.1]), 0.01),
+    hull = Hull.concatenate([sphere_shape(np.array([0, 0, 0.1]), 0.01),
                                  sphere_shape(np.zeros(3), 0.02)])
     R = np.stack([np.eye(3), _rx(np.pi)])  # E upright, and upside down (the 0.1 m sphere below)
     p = np.array([[0.3, 0.0, 0.05], [0.3, 0.0, 0.30]])
@@ -53,6 +56,32 @@ def test_lift_raises_only_what_reaches_below_the_floor():
     lifted = lift_above(hull, R, p, 0.2)
     assert lifted == pytest.approx(np.array([[0.3, 0.0, 0.22], [0.3, 0.0, 0.31]]))
     assert lift_above(hull, R, p, 0.0) == pytest.approx(p)  # nothing below 0: unchanged
+
+
+def test_the_support_point_is_where_the_support_is_reached():
+    # The 45° cylinder above: its lowest point is on the lower end face's rim, 0.05·cos 45°
+    # behind the centre along the axis and 0.04 out from it in the vertical plane.
+    shape = cylinder_shape(_rx(np.pi / 4), np.zeros(3), 0.04, 0.1)
+    c, s = np.cos(np.pi / 4), np.sin(np.pi / 4)
+    expected = np.array([0.0, 0.05 * s - 0.04 * s, -0.05 * c - 0.04 * c])
+    np.testing.assert_allclose(support_point(shape, DOWN), expected, atol=1e-12)
+    assert support_point(shape, DOWN) @ DOWN == pytest.approx(support(shape, DOWN)[0])
+
+
+def test_limit_descent_by_hand():
+    hand_down = np.array([0.0, 0.0, 0.0, 0.0, 0.0, -0.2])
+    # A point that moves with the hand's vertical velocity, 1 cm above its floor: with a 0.1 s
+    # approach it may come down at 0.1 m/s.
+    G = np.array([[0.0, 0.0, 0.0, 0.0, 0.0, 1.0]])
+    np.testing.assert_allclose(limit_descent(hand_down, G, [-0.1]), [0, 0, 0, 0, 0, -0.1],
+                               atol=1e-12)
+    # A second point, rising with the hand's x and 1 cm below its floor, must rise at 0.1 m/s.
+    G2 = np.vstack([G, [0.0, 0.0, 0.0, 1.0, 0.0, 0.0]])
+    np.testing.assert_allclose(limit_descent(hand_down, G2, [-0.1, 0.1]),
+                               [0, 0, 0, 0.1, 0, -0.1], atol=1e-12)
+    # Far above, or moving up: the twist is kept.
+    np.testing.assert_allclose(limit_descent(hand_down, G, [-10.0]), hand_down)
+    np.testing.assert_allclose(limit_descent(-hand_down, G, [0.0]), -hand_down)
 
 
 @pytest.fixture(scope="module")
@@ -90,52 +119,92 @@ def test_every_grasp_leaves_the_open_hand_above_the_table(jaco):
     assert lowest_point_height(hull, cup.R_WT, cup.p_WT).min() == pytest.approx(floor, abs=1e-9)
 
 
-def _press_down(table_clearance):
-    """The station alone, the hand pointing down 4.7 cm above the table and driven straight
-    down at 0.1 m/s for 1.5 s. Returns the lowest the hand got above the table top [m], the
-    largest contact force on the arm [N] and the following-error restarts."""
+#: A posture from random use: the hand out front and low, the elbow swung out to the side and
+#: down, links 3 and 4 5.3 cm above the protection zone.
+ELBOW_LOW = [2.211, 5.159, 1.508, 0.86, 2.891, 4.446, 4.399]
+
+
+def _drive(table_clearance, q_arm, V, duration):
+    """The station alone from ``q_arm`` (None: the hand pointing down 4.7 cm above the table),
+    the twist ``V`` held for ``duration``. Returns the lowest the hand got above the table top
+    [m], the lowest the other links got, the largest contact force on the arm [N] and the
+    following-error restarts."""
     scenario = load_scenario()
     scenario.robot.table_clearance = table_clearance
     station = build_station(scenario)
-    hull = hand_hull(station.plant, station.scene_graph, scenario.robot.ee_frame, station.robot)
-    top = table_top(station.plant, station.scene_graph)[0][2]
-    # E's approach axis down, its origin 8 cm above the top: the finger tips 3.27 cm below it.
-    station.q0 = solve_target_ik(station.control_plant, scenario.robot.ee_frame, station.q0,
-                                 np.array([0.35, 0.0, top + 0.08]), np.diag([1.0, -1.0, -1.0]))
+    zone = protection_zone(station.plant, station.scene_graph,
+                           dataclasses.replace(scenario, robot=dataclasses.replace(
+                               scenario.robot, table_clearance=0.0)), station.robot)
+    top = zone.z_min
+    if q_arm is None:
+        # E's approach axis down, its origin 8 cm above the top: the finger tips 3.27 cm below.
+        station.q0 = solve_target_ik(station.control_plant, scenario.robot.ee_frame, station.q0,
+                                     np.array([0.35, 0.0, top + 0.08]),
+                                     np.diag([1.0, -1.0, -1.0]))
+    else:
+        station.q0 = np.concatenate([q_arm, station.q0[7:]])
     simulator = Simulator(station.diagram)
     root = simulator.get_mutable_context()
     plant = station.plant
     plant_context = plant.GetMyContextFromRoot(root)
     plant.SetPositions(plant_context, station.robot, station.q0)
+    # The objects out of the way, on the table's far end, so the arm meets only the table.
+    for k, goal in enumerate(station.goals):
+        body = plant.GetBodyByName("body", plant.GetModelInstanceByName(goal.name))
+        X_WO = plant.GetFreeBodyPose(plant_context, body)
+        plant.SetFreeBodyPose(plant_context, body, RigidTransform(
+            X_WO.rotation(), [0.9, -0.45 + 0.3 * k, X_WO.translation()[2]]))
     station.initialize(root)
-    station.diagram.GetInputPort("V_WE_command").FixValue(root, [0, 0, 0, 0, 0, -0.1])
+    station.diagram.GetInputPort("V_WE_command").FixValue(root, V)
     X_WE_port = station.diagram.GetOutputPort("X_WE")
     arm = {int(b) for b in plant.GetBodyIndices(station.robot)}
-    lowest, force = np.inf, 0.0
-    for k in range(1, 76):
+    links = [(plant.GetBodyByName(name), hull) for name, hull in zone.links.items()]
+    hand, others, force = np.inf, np.inf, 0.0
+    for k in range(1, int(round(duration / 0.02)) + 1):
         simulator.AdvanceTo(k * 0.02)
         X_WE = X_WE_port.Eval(root)
-        lowest = min(lowest, float(lowest_point_height(
-            hull, X_WE.rotation().matrix(), X_WE.translation())) - top)
+        hand = min(hand, float(lowest_point_height(
+            zone.hand, X_WE.rotation().matrix(), X_WE.translation())) - top)
+        for body, hull in links:
+            X_WL = plant.EvalBodyPoseInWorld(plant_context, body)
+            others = min(others, float(lowest_point_height(
+                hull, X_WL.rotation().matrix(), X_WL.translation())) - top)
         contacts = plant.get_contact_results_output_port().Eval(plant_context)
         for i in range(contacts.num_point_pair_contacts()):
             info = contacts.point_pair_contact_info(i)
             if {int(info.bodyA_index()), int(info.bodyB_index())} & arm:
                 force = max(force, float(np.linalg.norm(info.contact_force())))
     resets = station.diagram.GetOutputPort("following_error_resets").Eval(root)
-    return lowest, force, int(np.asarray(resets).ravel()[0])
+    return hand, others, force, int(np.asarray(resets).ravel()[0])
 
 
 def test_a_hand_driven_into_the_table_stops_above_it():
     logging.disable(logging.WARNING)
     try:
-        lowest, force, resets = _press_down(0.005)
-        unprotected = _press_down(None)
+        hand, _, force, resets = _drive(0.005, None, [0, 0, 0, 0, 0, -0.1], 1.5)
+        unprotected = _drive(None, None, [0, 0, 0, 0, 0, -0.1], 1.5)
     finally:
         logging.disable(logging.NOTSET)
     # With the zone the hand comes to rest at its 5 mm floor, dipping to 3.3 mm as the servo
     # lags the stop; it touches nothing and never lags far enough to restart.
-    assert 0.002 <= lowest <= 0.0055 and force == 0.0 and resets == 0, (lowest, force, resets)
+    assert 0.002 <= hand <= 0.0055 and force == 0.0 and resets == 0, (hand, force, resets)
     # Without it the same command presses the hand 3.5 cm into the compliant top at 290 N,
     # with 9 restarts of the following-error guard.
-    assert unprotected[0] < -0.02 and unprotected[1] > 100.0 and unprotected[2] > 0, unprotected
+    assert unprotected[0] < -0.02 and unprotected[2] > 100.0 and unprotected[3] > 0, unprotected
+
+
+@pytest.mark.parametrize("V", [[0, 0, 0, 0, 0, -0.15], [0, 0, 0, 0, 0.15, -0.1]],
+                         ids=["down", "down-and-left"])
+def test_an_elbow_driven_into_the_table_stops_above_it(V):
+    logging.disable(logging.WARNING)
+    try:
+        hand, links, force, resets = _drive(0.005, ELBOW_LOW, V, 1.5)
+        unprotected = _drive(None, ELBOW_LOW, V, 1.5)
+    finally:
+        logging.disable(logging.NOTSET)
+    # With the zone the elbow (links 3 and 4) comes down to its 5 mm floor and stops there,
+    # within 0.5 mm, the hand above its own: no contact, no restart.
+    assert links >= 0.0045 and hand >= 0.0045 and force == 0.0 and resets == 0, (
+        hand, links, force, resets)
+    # Without it the elbow is pressed onto the table at 280-440 N, with restarts.
+    assert unprotected[1] < 0.0 and unprotected[2] > 100.0 and unprotected[3] > 0, unprotected
