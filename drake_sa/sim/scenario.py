@@ -68,15 +68,10 @@ class RobotConfig:
     base_frame: str = "j2s7s300_link_base"
     ee_frame: str = "j2s7s300_end_effector"
     #: Actuator PD gains, one per actuator (7 arm joints, then the 3 fingers) [N·m/rad, N·m·s/rad].
-    #: Our choice, kd/kp = 0.1 s on the arm. kd sets how far contact pushes a joint past the
-    #: speed it is asked for (torque/kd): at a quarter of these (10 on the wrist) a finger
-    #: pressing on an object with 23 N took joint 6 to 1.13x its limit in random use; at these
-    #: the arm stayed within 0.944x in the same 100 s (`scripts/soak`, seed 1).
     kp: typing.List[float] = dataclasses.field(
-        default_factory=lambda: [1600.0, 3200.0, 1600.0, 1600.0, 400.0, 400.0, 400.0,
-                                 5.0, 5.0, 5.0])
+        default_factory=lambda: [400.0, 800.0, 400.0, 400.0, 100.0, 100.0, 100.0, 5.0, 5.0, 5.0])
     kd: typing.List[float] = dataclasses.field(
-        default_factory=lambda: [160.0, 320.0, 160.0, 160.0, 40.0, 40.0, 40.0, 0.2, 0.2, 0.2])
+        default_factory=lambda: [40.0, 80.0, 40.0, 40.0, 10.0, 10.0, 10.0, 0.2, 0.2, 0.2])
     #: Differential IK keeps joint speeds within this fraction of their limits (the reference's).
     velocity_limit_fraction: float = 0.95
     #: When a joint lags its command by more than this [rad] (the arm is held back by contact),
@@ -310,8 +305,8 @@ RANGES: typing.Dict[str, Range] = {
     "layout.min_gap": Range(0.0, 0.5, "m"),
     "layout.seed": Range(0, MAX_SEED, integer=True),
     # A typo guard (a digit too many): 25x the stiffest shipped gain.
-    "robot.kp[]": Range(0.0, 8e4, "N·m/rad", "the shipped gains are 5 to 3200", True),
-    "robot.kd[]": Range(0.0, 8e3, "N·m·s/rad", "the shipped gains are 0.2 to 320"),
+    "robot.kp[]": Range(0.0, 2e4, "N·m/rad", "the shipped gains are 5 to 800", True),
+    "robot.kd[]": Range(0.0, 2e3, "N·m·s/rad", "the shipped gains are 0.2 to 80"),
     "robot.velocity_limit_fraction": Range(0.0, 1.0, "", "of the joints' speed limits", True),
     "robot.max_following_error": Range(0.0, math.pi, "rad", lo_open=True),
     "robot.table_clearance": Range(0.0, 0.2, "m", "a hand's width above the table at most"),

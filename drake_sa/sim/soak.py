@@ -11,7 +11,8 @@ differences.
 
 ``scripts/soak [--duration S] [--seed N] [--condition C]`` prints the wall time, each joint's
 largest speed as a multiple of its limit and the violation counts, and exits with 1 on a
-breach (a safety stop, or a joint outside its position limits).
+breach (a control tick with a joint over its speed limit or outside its position limits, or a
+safety stop).
 """
 
 from __future__ import annotations
@@ -73,8 +74,8 @@ class SoakReport:
 
     @property
     def breached(self) -> bool:
-        """A safety stop, or a joint out of its position limits."""
-        return self.safety_stop or any(self.position_violations)
+        """A safety stop, or a joint over its speed limit or out of its position limits."""
+        return self.safety_stop or any(self.position_violations) or any(self.speed_violations)
 
 
 def trace_speed_ratios(result: TrialResult, v_max: np.ndarray) -> np.ndarray:
@@ -134,8 +135,11 @@ def format_report(report: SoakReport) -> str:
                      f"s (a joint past {STOP_SPEED_RATIO:g}× its speed limit)")
     if any(report.position_violations):
         lines.append("BREACH: a joint left its position limits")
+    if any(report.speed_violations):
+        lines.append("BREACH: a joint went over its speed limit")
     if not report.breached:
-        lines.append(f"no breach (stop tolerance {STOP_SPEED_RATIO:g}× the speed limits)")
+        lines.append("no breach: every joint within its speed and position limits at every "
+                     "control tick")
     return "\n".join(lines)
 
 

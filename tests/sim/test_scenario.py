@@ -387,7 +387,7 @@ def test_range_rows(key, good, bad):
     ("user: {noise: .nan}", "user.noise",
      "must be in [0, 1] (a fraction of full deflection), got nan"),
     ("robot: {kp: [400, 800, 400, 400, 100, 100, 1e6, 5, 5, 5]}", "robot.kp[6]",
-     "must be in (0, 80000] N·m/rad"),
+     "must be in (0, 20000] N·m/rad"),
     ("gaze: {user: {fixation_mean_s: 1.0e-6}}", "gaze.user.fixation_mean_s",
      "must be in [0.05, 10] s (natural fixations last 0.2-0.4 s), got 1e-06"),
     ("gaze: {user: {tracker_noise_deg: .nan}}", "gaze.user.tracker_noise_deg",

@@ -266,7 +266,7 @@ def test_actuators_have_the_scenario_gains(station, scenario):
                                   scenario.robot.kp)
     np.testing.assert_array_equal([a.get_controller_gains().d for a in actuators],
                                   scenario.robot.kd)
-    assert scenario.robot.kp[1] == 3200.0 and scenario.robot.kd[1] == 320.0  # joint 2
+    assert scenario.robot.kp[1] == 800.0 and scenario.robot.kd[1] == 80.0  # joint 2
 
 
 # --- Randomised layouts ----------------------------------------------------------------------

@@ -36,19 +36,19 @@ def test_random_use_breaches_nothing(report):
     assert not report.breached, format_report(report)
     assert not report.safety_stop
     assert report.position_violations == [0] * 7
+    assert report.speed_violations == [0] * 7
 
 
-def test_random_use_stays_within_the_speed_limits(report):
+def test_random_use_keeps_the_speed_headroom(report):
     # main's servo here (Drake's interpolator, no acceleration limit, the guard's re-seed
-    # differentiated): 1.39x the limit in the trace, a joint over it in 7.5% of the ticks. Now
-    # only contact takes a joint over (the hand striking or slipping on the table, a few ticks
-    # in 300 s); in these 20 s none does (0.999 on joint 3, the hand on the table; 1.017 and
-    # 1.018 on joints 4 and 6 with gravity alone fed forward).
-    assert max(report.speed_violations) <= 0.005 * report.ticks, format_report(report)
-    assert max(report.max_speed_ratio) <= 1.25, format_report(report)
+    # differentiated): 1.39x the limit in the trace, a joint over it in 7.5% of the ticks. With
+    # the protection zone the table no longer holds the arm back, and in these 20 s no joint
+    # passes the 0.95 the reference asks for by more than 1% of its limit (0.938; without the
+    # zone 0.999, the hand on the table).
+    assert max(report.max_speed_ratio) <= 0.97, format_report(report)
     # The same, independently of the monitor, from the trace's joint angles (a difference over
     # a tick reads up to 4% high: the plant's 2 ms steps do not divide the 25 ms ticks).
-    assert max(report.trace_max_speed_ratio) <= 1.1, format_report(report)
+    assert max(report.trace_max_speed_ratio) <= 1.0, format_report(report)
 
 
 def test_the_script_prints_the_figures_and_exits_0(capsys):
