@@ -86,8 +86,15 @@ class GazeUserParams:
     #: Ballard 2005): the eyes are on the goal over the last grasp_lead_s before arrival.
     grasp_lead_s: float = 0.6
     #: Ours: the lead ends early if the estimated time to arrival rises above this [s] (the hand
-    #: stopped or turned away); it starts again when the hand comes back.
+    #: turned away); it starts again when the hand comes back.
     grasp_lead_release_s: float = 1.5
+    #: The time to arrival the lead is timed by is the hand's remaining translation and turn to
+    #: the goal's grasp at the speeds it has moved at so far in the trial: its mean translational
+    #: and angular speed over the camera frames at which it moved faster than these (so that the
+    #: pauses of a modal joystick's mode switches do not drag the mean down). Ours: 10% of the
+    #: JACO2's rated 0.2 m/s and of the controller's 0.4 rad/s.
+    hand_moving_speed: float = 0.02          # m/s
+    hand_moving_angular_speed: float = 0.04  # rad/s
 
     # --- tracker ---
     #: RMS angular error [deg] of each sample (white), split evenly between two axes. Pupil Core's
@@ -154,7 +161,8 @@ class GazeUserParams:
                 raise ValueError(f"GazeUserParams: {name} must be in [0, 1]")
         if self.good_confidence_min < self.low_confidence_threshold:
             raise ValueError("GazeUserParams: good samples must be above the threshold")
-        for name in ("initial_glance_s", "grasp_lead_s", "tracker_noise_deg", "tracker_bias_deg",
+        for name in ("initial_glance_s", "grasp_lead_s", "hand_moving_speed",
+                     "hand_moving_angular_speed", "tracker_noise_deg", "tracker_bias_deg",
                      "low_confidence_noise_deg", "head_rotation_amplitude_deg",
                      "head_translation_amplitude_m", "object_fixation_spread_m",
                      "robot_fixation_spread_m"):

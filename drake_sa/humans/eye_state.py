@@ -111,7 +111,7 @@ class GazeContext:
             simulated user's start is known in advance), or None = unknown, in which case the
             glance happens at once.
         time_to_arrival: the estimated time [s] until the hand reaches the goal (inf = not
-            approaching).
+            approaching; :meth:`from_targets`).
         arrived: the hand has reached the goal.
     """
 
@@ -121,11 +121,51 @@ class GazeContext:
     arrived: bool = False
 
     @classmethod
-    def from_distance(cls, goal: int, distance: float, closing_speed: float,
-                      first_input_time: float | None = None,
-                      arrival_distance: float = 0.0) -> GazeContext:
-        """Time to arrival = (distance − arrival_distance) / closing speed (inf when ≤ 0)."""
-        remaining = max(distance - arrival_distance, 0.0)
-        arrived = remaining <= 0.0
-        tta = 0.0 if arrived else (remaining / closing_speed if closing_speed > 0 else math.inf)
+    def from_targets(cls, goal: int, distances: np.ndarray, angles: np.ndarray, speed: float,
+                     angular_speed: float, first_input_time: float | None = None,
+                     arrival_distance: float = 0.0, arrival_angle: float = math.pi
+                     ) -> GazeContext:
+        """The context of a hand approaching the goal's targets (:func:`time_to_arrival`)."""
+        tta, arrived = time_to_arrival(distances, angles, speed, angular_speed,
+                                       arrival_distance, arrival_angle)
         return cls(goal, first_input_time, tta, arrived)
+
+
+def time_to_arrival(distances: np.ndarray, angles: np.ndarray, speed: float,
+                    angular_speed: float, arrival_distance: float = 0.0,
+                    arrival_angle: float = math.pi) -> tuple[float, bool]:
+    """The time [s] the hand needs to arrive at the nearest of a goal's grasp targets, and
+    whether it has arrived.
+
+    Per target (arrays (T,)): the hand's distance d [m] and angle θ [rad] to it. The hand has
+    arrived at the target when d ≤ ``arrival_distance`` and θ ≤ ``arrival_angle`` (the trial's
+    success test; the default angle π ignores orientation). Otherwise it needs to translate
+    d − arrival_distance at ``speed`` [m/s] and to turn θ − arrival_angle at ``angular_speed``
+    [rad/s] (a part already within its tolerance needs no time; one with a speed ≤ 0, not yet
+    known, needs inf), one after the other, as on a modal joystick that translates and turns in
+    different modes: the target's time is the sum. The estimate is the smallest over the targets
+    (0 and arrived if any target is reached).
+    """
+    d = np.atleast_1d(np.asarray(distances, dtype=float))
+    theta = np.atleast_1d(np.asarray(angles, dtype=float))
+    if d.size == 0:
+        return math.inf, False
+
+    def part(remaining: np.ndarray, rate: float) -> np.ndarray:
+        return np.where(remaining <= 0.0, 0.0,
+                        remaining / rate if rate > 0.0 else math.inf)
+
+    times = part(d - arrival_distance, speed) + part(theta - arrival_angle, angular_speed)
+    arrived = bool(np.any((d <= arrival_distance) & (theta <= arrival_angle)))
+    return (0.0 if arrived else float(np.min(times))), arrived
+
+
+def hand_speeds(p_before: np.ndarray, R_before: np.ndarray, p: np.ndarray, R: np.ndarray,
+                dt: float) -> tuple[float, float]:
+    """The hand's speed [m/s] and angular speed [rad/s] between two poses ``dt`` apart: the
+    distance between the positions and the angle of the rotation R_beforeᵀ·R, over dt."""
+    R_rel = np.asarray(R_before, dtype=float).reshape(3, 3).T @ np.asarray(R, dtype=float)
+    angle = math.acos(min(max(0.5 * (float(np.trace(R_rel)) - 1.0), -1.0), 1.0))
+    distance = float(np.linalg.norm(np.asarray(p, dtype=float) - np.asarray(p_before,
+                                                                             dtype=float)))
+    return distance / dt, angle / dt

@@ -14,10 +14,11 @@ the arm} with fixed probabilities, and lasts a gamma-distributed time. Two kinds
   for a glance to fit, the glance happens at once;
 * the **grasp lead**: the eyes are on the goal (landed, not in a saccade) over the last
   ``grasp_lead_s`` before the hand arrives, and stay there until it has. The trigger is the
-  hand's estimated time to arrival (the caller's estimate; :meth:`GazeContext.from_distance`
-  gives distance / closing speed), not its distance, because the 0.6 s of Land & Hayhoe is a
-  time; the estimate is only as good as the caller's, e.g. a hand that decelerates arrives later
-  than distance / speed says, and the eyes are on the goal longer.
+  hand's estimated time to arrival (the caller's estimate; :meth:`GazeContext.from_targets`
+  gives the remaining translation and turn to the goal's nearest grasp at the hand's usual
+  speeds), not its distance, because the 0.6 s of Land & Hayhoe is a time; the estimate is only
+  as good as the caller's, e.g. a hand that slows down near the goal or pauses to switch modes
+  arrives later than it says, and the eyes are on the goal longer.
 
 A "no goal fixation" trial (probability ``no_goal_fixation_trial_rate``) never fixates the goal:
 its goal share is spread over the other targets in proportion to their shares, and neither the

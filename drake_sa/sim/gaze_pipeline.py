@@ -80,7 +80,11 @@ def _simulated_source(builder: DiagramBuilder, scenario: Scenario, station: Stat
     arm = [int(plant.GetBodyByName(link, station.robot).index()) for link in ARM_FIXATION_LINKS]
     eyes = builder.AddNamedSystem("eyes", SimulatedEyes(
         params_with(dict(gaze.user)), true_goal, p_WO, center, half, scenario.seed, period,
-        robot_bodies=arm))
+        robot_bodies=arm,
+        # The grasp lead is timed against the arrival the trial ends at: a grasp pose of the
+        # goal, within the success distance and angle.
+        grasp_targets=[(g.p_WT, g.R_WT) for g in station.goals],
+        arrival_distance=scenario.success_distance, arrival_angle=scenario.success_angle))
     builder.Connect(X_WE, eyes.GetInputPort("X_WE"))
     builder.Connect(user_twist, eyes.GetInputPort("V_WE_user"))
     builder.Connect(station_diagram.GetOutputPort("body_poses"), eyes.GetInputPort("body_poses"))

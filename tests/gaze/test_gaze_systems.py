@@ -23,7 +23,7 @@ from drake_sa.gaze.systems.fiducial_localizer import FiducialLocalizer
 from drake_sa.gaze.systems.fixation_likelihood import FixationGoalLikelihood
 from drake_sa.gaze.systems.gaze_camera import GazeCamera
 from drake_sa.humans.eye_params import Forced, GazeLabel, GazeUserParams
-from drake_sa.humans.eye_state import GazeContext, GazeState
+from drake_sa.humans.eye_state import GazeContext, GazeState, hand_speeds
 from drake_sa.humans.eyes import initial_gaze_state, step_gaze
 from drake_sa.humans.head_motion import head_pose, look_at
 from drake_sa.humans.systems.simulated_eyes import SimulatedEyes
@@ -103,7 +103,7 @@ def test_eyes_follow_the_pure_model_step_for_step():
         return HAND_W + max(0.0, min(t, t_arrive) - t_in) * speed * direction
 
     state = initial_gaze_state(seed, params, 3, goal)
-    previous, first_input = None, None
+    previous, first_input, speed_sum, frames_moved = None, None, 0.0, 0
     labels, expected_labels, forced = [], [], []
     for k in range(int(round(4.5 / H))):
         t = k * H
@@ -115,11 +115,16 @@ def test_eyes_follow_the_pure_model_step_for_step():
         # The pure model, stepped by hand as gaze_user's docstring says.
         if moving and first_input is None:
             first_input = t
+        # The time to arrival at the hand's mean speed over the frames it moved at.
         distance = float(np.linalg.norm(p_goal - hand(t)))
-        closing = 0.0 if previous is None else (
-            float(np.linalg.norm(p_goal - previous)) - distance) / H
+        if previous is not None:
+            v, _ = hand_speeds(previous, np.eye(3), hand(t), np.eye(3), H)
+            if v > params.hand_moving_speed:
+                speed_sum, frames_moved = speed_sum + v, frames_moved + 1
         previous = hand(t)
-        info = GazeContext.from_distance(goal, distance, closing, first_input)
+        info = GazeContext.from_targets(goal, [distance], [0.0],
+                                        speed_sum / frames_moved if frames_moved else 0.0, 0.0,
+                                        first_input)
         # Compare the outputs at t (before the update at t) with the pure sample.
         labels.append(dut.GetOutputPort("gaze_label").Eval(context)[0])
         expected_labels.append(float(state.label()))
@@ -142,6 +147,9 @@ def test_eyes_follow_the_pure_model_step_for_step():
     # The lead fired before the arrival and held until it.
     lead = np.flatnonzero(np.array(forced) == Forced.LEAD) * H
     assert lead.size and lead[0] < t_arrive - P.grasp_lead_s
+    # At a steady speed the estimate is exact: the lead starts at the last step that lands the
+    # eyes by then (step_gaze), not earlier.
+    assert lead[0] >= t_arrive - P.grasp_lead_s - P.saccade_max_s - 2 * H - 1e-9
 
 
 def test_eyes_are_deterministic_and_unit_in_a_simulator():

@@ -23,7 +23,13 @@ from drake_sa.humans.eye_params import (
     fixation_probabilities,
     free_goal_probability,
 )
-from drake_sa.humans.eye_state import STATE_SIZE, GazeContext, GazeState
+from drake_sa.humans.eye_state import (
+    STATE_SIZE,
+    GazeContext,
+    GazeState,
+    hand_speeds,
+    time_to_arrival,
+)
 from drake_sa.humans.eyes import initial_gaze_state, step_gaze
 from drake_sa.humans.head_motion import base_head_pose, head_motion, head_pose, look_at
 from drake_sa.humans.tracker_noise import (
@@ -173,11 +179,34 @@ def test_single_object_scene_has_no_other_object_fixations():
     assert GazeLabel.OTHER_OBJECT not in kinds and GazeLabel.GOAL in kinds
 
 
-def test_context_from_distance():
-    info = GazeContext.from_distance(0, distance=0.12, closing_speed=0.2)
-    assert info.time_to_arrival == pytest.approx(0.6) and not info.arrived
-    assert GazeContext.from_distance(0, 0.12, 0.0).time_to_arrival == math.inf
-    assert GazeContext.from_distance(0, 0.005, 0.1, arrival_distance=0.01).arrived
+def test_time_to_arrival_at_the_nearest_grasp_target_by_hand():
+    # Two targets; the hand 0.11 m and 0.2 rad from the first, 0.05 m and 0.5 rad from the
+    # second; tolerances 0.01 m and 0.05 rad; speeds 0.2 m/s and 0.3 rad/s.
+    d, theta = np.array([0.11, 0.05]), np.array([0.2, 0.5])
+    # First: 0.10 / 0.2 = 0.5 s to translate, then 0.15 / 0.3 = 0.5 s to turn, 1.0 s; second:
+    # 0.04 / 0.2 = 0.2 s + 0.45 / 0.3 = 1.5 s, 1.7 s.
+    assert time_to_arrival(d, theta, 0.2, 0.3, 0.01, 0.05) == (pytest.approx(1.0), False)
+    # The second already within the angle: its translation alone, 0.2 s.
+    assert time_to_arrival(d, [0.2, 0.04], 0.2, 0.3, 0.01, 0.05)[0] == pytest.approx(0.2)
+    # Within the distance but not the angle is not arrived (0.05 / 0.3 s to go); within both is.
+    assert time_to_arrival([0.005], [0.1], 0.2, 0.3, 0.01, 0.05) == (pytest.approx(1 / 6),
+                                                                     False)
+    assert time_to_arrival([0.005, 0.3], [0.03, 0.0], 0.2, 0.3, 0.01, 0.05) == (0.0, True)
+    # A speed not known yet (0: the hand has not turned) makes that part inf, unless it is
+    # within its tolerance; the default angle (π) ignores orientation.
+    assert time_to_arrival(d, theta, 0.2, 0.0, 0.01, 0.05)[0] == math.inf
+    assert time_to_arrival(d, [0.01, 0.5], 0.2, 0.0, 0.01, 0.05)[0] == pytest.approx(0.5)
+    info = GazeContext.from_targets(2, [0.12], [3.0], 0.2, 0.0)
+    assert (info.goal, info.time_to_arrival, info.arrived) == (2, pytest.approx(0.6), False)
+
+
+def test_hand_speeds_by_hand():
+    R_before = np.eye(3)
+    c, s = math.cos(0.03), math.sin(0.03)
+    R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])  # 0.03 rad about z
+    v, w = hand_speeds([0.0, 0.0, 0.0], R_before, [0.003, 0.004, 0.0], R, 0.1)
+    assert v == pytest.approx(0.05) and w == pytest.approx(0.3)
+    assert hand_speeds([1.0, 2.0, 3.0], R, [1.0, 2.0, 3.0], R, 0.1) == (0.0, pytest.approx(0.0))
 
 
 # --------------------------------------------------------------------------------------------

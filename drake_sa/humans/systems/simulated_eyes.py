@@ -11,8 +11,9 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
+from drake_sa.autonomy.huber import target_distances
 from drake_sa.humans.eye_params import GazeUserParams
-from drake_sa.humans.eye_state import STATE_SIZE, GazeContext, GazeState
+from drake_sa.humans.eye_state import STATE_SIZE, GazeContext, GazeState, hand_speeds
 from drake_sa.humans.eyes import initial_gaze_state, step_gaze
 from drake_sa.humans.head_motion import head_pose
 from drake_sa.humans.tracker_noise import GazeTargets, fixation_point_W, gaze_sample, sample_stream
@@ -52,9 +53,15 @@ class SimulatedEyes(LeafSystem):
     updated at t_n, after ``Simulator.AdvanceTo(t_n)``) is the eyes *at* t_n: the gaze is in step
     with a camera image rendered at t_n. What the update reads at t_n:
 
-    * ``X_WE`` (RigidTransform), the hand: its distance to the goal object and, differenced
-      with its position at the previous update, its closing speed give the time to arrival
-      (:meth:`~drake_sa.humans.eye_state.GazeContext.from_distance`; infinite at the first update);
+    * ``X_WE`` (RigidTransform), the hand: its distance and angle to each of the goal's grasp
+      targets, at the speeds it has moved at so far (differenced with its pose at the previous
+      update, the mean over the updates at which it moved faster than the params'
+      ``hand_moving_speed`` / ``hand_moving_angular_speed``; kept in state), give the time to
+      arrival and whether it has arrived (:func:`~drake_sa.humans.eye_state.time_to_arrival`;
+      infinite until the hand has moved). The targets and tolerances should be those the
+      trial's arrival is judged by (the grasp poses, the success distance and angle): the
+      eyes' grasp lead is timed against that arrival. Without ``grasp_targets`` a goal's one
+      target is its point in ``p_WO``, orientation ignored;
     * ``V_WE_user`` (6), the user's joystick twist: the time of its first non-zero, finite
       sample is kept in state as the first-input time (unless ``planned_first_input_time`` is
       given). Until then it is unknown, and an unknown input time makes the initial glance
@@ -85,7 +92,9 @@ class SimulatedEyes(LeafSystem):
                  table_center_W: np.ndarray, table_half_extents: np.ndarray, seed: int,
                  period: float = 1.0 / 30.0, *, robot_bodies: Sequence[int] = (),
                  shoulder_W: Sequence[float] = DEFAULT_SHOULDER_W,
-                 planned_first_input_time: float | None = None, arrival_distance: float = 0.0):
+                 planned_first_input_time: float | None = None, arrival_distance: float = 0.0,
+                 grasp_targets: Sequence[tuple[np.ndarray, np.ndarray]] | None = None,
+                 arrival_angle: float = math.pi):
         """
         Args:
             params: the eyes and head (:class:`~drake_sa.humans.eye_params.GazeUserParams`).
@@ -98,7 +107,11 @@ class SimulatedEyes(LeafSystem):
             robot_bodies: BodyIndex values of arm bodies whose origins are the ROBOT points.
             shoulder_W: the end of the fallback robot points' segment (see above).
             planned_first_input_time: the user's planned first input [s], if known in advance.
-            arrival_distance: the hand has arrived within this distance of the goal's point [m].
+            arrival_distance: the hand has arrived within this distance of one of the goal's
+                targets [m] ...
+            grasp_targets: per object, its grasp targets (p_WT (T, 3), R_WT (T, 3, 3)) the hand
+                arrives at (None: the object's point in ``p_WO``, any orientation).
+            arrival_angle: ... and within this angle of its orientation [rad] (π: any).
         """
         super().__init__()
         self._params, self._seed, self._period = params, int(seed), float(period)
@@ -109,8 +122,17 @@ class SimulatedEyes(LeafSystem):
         self._shoulder = np.asarray(shoulder_W, dtype=float).reshape(3)
         self._planned = planned_first_input_time
         self._arrival_distance = float(arrival_distance)
+        self._arrival_angle = float(arrival_angle)
         self._warned_goal = False
         num_objects = len(self._p_WO)
+        if grasp_targets is None:
+            grasp_targets = [(p[None, :], np.eye(3)[None]) for p in self._p_WO]
+        if len(grasp_targets) != num_objects:
+            raise ValueError(f"SimulatedEyes: {len(grasp_targets)} objects' grasp targets for "
+                             f"{num_objects} objects")
+        self._targets_W = [(np.asarray(p_WT, dtype=float).reshape(-1, 3),
+                            np.asarray(R_WT, dtype=float).reshape(-1, 3, 3))
+                           for p_WT, R_WT in grasp_targets]
 
         self._X_WE = self.DeclareAbstractInputPort("X_WE", AbstractValue.Make(RigidTransform()))
         self._V_WE_user = self.DeclareVectorInputPort("V_WE_user", 6)
@@ -121,8 +143,10 @@ class SimulatedEyes(LeafSystem):
         x0 = initial_gaze_state(self._seed, params, num_objects, int(goal)).to_vector()
         assert x0.size == STATE_SIZE
         self._gaze = self.DeclareDiscreteState(x0)
-        # [first-input time, hand position at the last update (x, y, z)]; NaN = none yet.
-        self._aux = self.DeclareDiscreteState(np.full(4, np.nan))
+        # [first-input time, the hand at the last update: position (3), rotation (9, row-major),
+        # NaN = none yet; the sums of its speed and angular speed over the updates at which it
+        # moved, and their numbers].
+        self._aux = self.DeclareDiscreteState(np.r_[np.full(13, np.nan), np.zeros(4)])
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
 
         state_only = {self.xd_ticket()}
@@ -201,18 +225,24 @@ class SimulatedEyes(LeafSystem):
         twist = np.asarray(self._V_WE_user.Eval(context), dtype=float)
         if math.isnan(aux[0]) and np.all(np.isfinite(twist)) and np.any(twist != 0.0):
             aux[0] = t
-        p_WE = self._X_WE.Eval(context).translation()
+        X_WE = self._X_WE.Eval(context)
+        p_WE, R_WE = X_WE.translation(), X_WE.rotation().matrix()
         goal = self._current_goal(context, s)
-        p_goal = self._p_WO[goal]
-        distance = float(np.linalg.norm(p_goal - p_WE))
-        closing_speed = 0.0
-        if np.all(np.isfinite(aux[1:])):
-            closing_speed = (float(np.linalg.norm(p_goal - aux[1:])) - distance) / self._period
-        aux[1:] = p_WE
+        p_WT, R_WT = self._targets_W[goal]
+        distances, angles = target_distances(p_WE, R_WE, p_WT, R_WT)
+        if np.all(np.isfinite(aux[1:13])):
+            v, w = hand_speeds(aux[1:4], aux[4:13].reshape(3, 3), p_WE, R_WE, self._period)
+            if v > self._params.hand_moving_speed:
+                aux[13:15] += (v, 1.0)
+            if w > self._params.hand_moving_angular_speed:
+                aux[15:17] += (w, 1.0)
+        aux[1:4], aux[4:13] = p_WE, R_WE.reshape(9)
+        speed = aux[13] / aux[14] if aux[14] > 0 else 0.0
+        angular_speed = aux[15] / aux[16] if aux[16] > 0 else 0.0
         first = (self._planned if self._planned is not None
                  else None if math.isnan(aux[0]) else float(aux[0]))
-        info = GazeContext.from_distance(goal, distance, closing_speed, first,
-                                         self._arrival_distance)
+        info = GazeContext.from_targets(goal, distances, angles, speed, angular_speed, first,
+                                        self._arrival_distance, self._arrival_angle)
         s_next = step_gaze(s, self._seed, self._params, t, self._period, info)
         state.set_value(self._gaze, s_next.to_vector())
         state.set_value(self._aux, aux)
