@@ -11,14 +11,19 @@ import numpy as np
 import pytest
 
 from drake_sa.humans.eye_params import DEFAULT_PARAMS, GazeLabel
+from drake_sa.sim.scenario import load_scenario
 from drake_sa.study.calibrate import (
+    EYES_CONDITION,
+    HARMONIC_SCENARIO,
     TARGET_BY_KEY,
     calibration_table,
     eye_figures,
     eye_hand_lead,
+    run_labelled_trial,
     user_block,
     with_user_block,
 )
+from drake_sa.study.plan import StudyConfig, plan_trials, trial_scenario
 
 G, E, O, S, B = (int(GazeLabel.GOAL), int(GazeLabel.END_EFFECTOR), int(GazeLabel.OTHER_OBJECT),
                  int(GazeLabel.SACCADE), int(GazeLabel.BLINK))
@@ -48,6 +53,23 @@ def test_eye_hand_lead_by_hand():
     assert eye_hand_lead(t, [B] * 12, 1.1) is None
     # On the goal all along: the lead is the whole trial.
     assert eye_hand_lead(t, [G] * 12, 1.1) == pytest.approx(1.1)
+
+
+def test_a_calibration_eye_trial_lands_on_the_goal_before_the_hand_arrives():
+    """Calibrate's eye trial of user 0 on scene 2 (harmonic.yaml, seed 0): the modal user's
+    hand slows into its grasp, 2 cm above the jar's rim, turning as it comes. The eyes time
+    their lead by the remaining way to that grasp (what the trial's arrival is judged by) and
+    are on the goal from about the grasp lead before the arrival until it. (Timed by the way to
+    the jar's top centre, which the hand never reaches, the estimate rose as the hand slowed,
+    the lead was released 0.04 s before the arrival, and the trial had no lead at all.)"""
+    config = StudyConfig(scenario=HARMONIC_SCENARIO, users=10, scenes=4,
+                         conditions=(EYES_CONDITION,), seed=0)
+    spec = plan_trials(config)[2]
+    assert (spec.user, spec.scene) == (0, 2)
+    row = run_labelled_trial(trial_scenario(config, spec, load_scenario(HARMONIC_SCENARIO)))
+    assert row["success"]
+    assert row["eye_hand_lead_s"] is not None
+    assert DEFAULT_PARAMS.grasp_lead_s - 0.2 <= row["eye_hand_lead_s"] <= 1.0
 
 
 def test_eye_figures():
