@@ -366,6 +366,9 @@ COMMANDS: dict[str, Run | Check] = {
                                           names_only=True),
     "drake-sa calibrate --gaipat GAIPAT_DIR --jobs 1": Check(
         "needs the GAIPAT dataset; 80 trials, about 7 min"),
+    "drake-sa calibrate --scenario diagrams/default.yaml --user-from diagrams/harmonic.yaml "
+    "--gaipat GAIPAT_DIR --jobs 1": Check(
+        "needs the GAIPAT dataset; 80 trials (and with diagrams/dense.yaml)"),
     # --- What is inside --------------------------------------------------------------------
     ".venv/bin/python models/jaco/generate_jaco.py [--check]": Run(
         "with --check it only compares, well under 1 s; without, it rewrites the checked-in "
