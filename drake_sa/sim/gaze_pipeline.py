@@ -29,8 +29,9 @@ from drake_sa.gaze.systems.gripper_gaze_weight import GripperGazeWeight
 from drake_sa.gaze.systems.recorded_gaze import RecordedPupilGaze
 from drake_sa.humans.eye_params import params_with
 from drake_sa.humans.systems.simulated_eyes import SimulatedEyes
+from drake_sa.sim.protection_zone import table_top
 from drake_sa.sim.scenario import Scenario
-from drake_sa.sim.station import Station, table_top
+from drake_sa.sim.station import Station
 from drake_sa.sim.systems.gaze_display import GazeDisplay
 from drake_sa.sim.systems.gaze_heatmap_recorder import GazeHeatmapRecorder
 

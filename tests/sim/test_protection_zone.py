@@ -21,9 +21,10 @@ from drake_sa.sim.hull import (
     support,
     support_point,
 )
+from drake_sa.sim.protection_zone import hand_hull, protection_zone, table_top
 from drake_sa.sim.reachability import solve_target_ik
 from drake_sa.sim.scenario import load_scenario
-from drake_sa.sim.station import build_station, hand_hull, protection_zone, table_top
+from drake_sa.sim.station import build_station
 
 DOWN = np.array([0.0, 0.0, -1.0])
 
