@@ -336,6 +336,8 @@ COMMANDS: dict[str, Run | Check] = {
     "scripts/study --scenario diagrams/harmonic.yaml --conditions shared,shared_gaze --users 5 "
     "--scenes 2 --seed 0 --sweep heading_sigma=0,0.6,0.9 --jobs 2 --no-progress "
     "--out runs/heading": Check("60 trials, 4 min"),
+    "drake-sa study --scenario diagrams/harmonic.yaml --conditions shared --users 4 --scenes 2 "
+    "--sweep modal=0": Check("8 trials, under a minute"),
     # --- Speed -----------------------------------------------------------------------------
     "drake-sa bench [--json PATH] [--repeats N]": Check("about 45 s"),
     "drake-sa bench --renderer gl": Check("about 45 s, under an X display (xvfb-run -a)"),
