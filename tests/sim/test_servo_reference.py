@@ -238,8 +238,9 @@ def test_a_stop_brings_the_arm_to_rest_from_where_it_was_measured_and_holds_it()
 def pressed_station():
     """The station alone, its hand driven down onto the table and along it, twisting, for 4 s,
     with the protection zone over the table off: held back by the table (as an object can hold
-    it back), the arm lags its command until the guard re-seeds differential IK. Returns the largest measured speed of each arm joint over its limit, sampled every tick,
-    and the station's counts."""
+    it back), the arm lags its command until the guard re-seeds differential IK. Returns the
+    largest measured speed of each arm joint over its limit, sampled every tick, and the
+    station's counts."""
     logging.disable(logging.WARNING)
     try:
         scenario = load_scenario()
