@@ -101,7 +101,8 @@ def protection_zone(plant: MultibodyPlant, scene_graph: SceneGraph, scenario: Sc
         return None
     z_min = float(table_top(plant, scene_graph)[0][2] + scenario.robot.table_clearance)
     context = plant.CreateDefaultContext()
-    hand = _hand_bodies(plant, plant.GetFrameByName(scenario.robot.ee_frame, robot).body())
+    frame_E = plant.GetFrameByName(scenario.robot.ee_frame, robot)
+    hand = _hand_bodies(plant, frame_E.body())
     links = {}
     for index in plant.GetBodyIndices(robot):
         body = plant.get_body(index)
@@ -111,5 +112,4 @@ def protection_zone(plant: MultibodyPlant, scene_graph: SceneGraph, scenario: Sc
         X_WL = body.EvalPoseInWorld(context)
         if lowest_point_height(hull, X_WL.rotation().matrix(), X_WL.translation()) > z_min:
             links[body.name()] = hull
-    return ProtectionZone(hand_hull(plant, scene_graph, scenario.robot.ee_frame, robot), links,
-                          z_min)
+    return ProtectionZone(collision_hull(plant, scene_graph, hand, frame_E, context), links, z_min)
