@@ -85,6 +85,14 @@ class RobotConfig:
     #: raised. Our choice: 5 mm, so the fingers still reach 7 mm down the side of a 12 mm phone
     #: from above. null: no protection zone (the arm can be pressed into the table).
     table_clearance: typing.Optional[float] = 0.005
+    #: While the arm is in contact (an object or the table pushes a joint, through the servo's
+    #: damping, at more than 5% of its speed limit, and for 0.5 s after) its joints move at most
+    #: at this fraction of their speed limits, as a collaborative arm slows down on a contact.
+    #: Our choice, from the margin contact needs: a fingertip sliding on an object (stick-slip,
+    #: 25–70 N from one 2 ms step to the next) took joints up to 0.18 of their limit past the
+    #: 0.95 they were driven at, and a finger held on the cup pushed the wrist by 0.3–0.5 of its
+    #: limit (at 0.75 it still reached 1.005×). null: no slowing down in contact.
+    contact_speed_fraction: typing.Optional[float] = 0.5
 
 
 
@@ -310,6 +318,8 @@ RANGES: typing.Dict[str, Range] = {
     "robot.velocity_limit_fraction": Range(0.0, 1.0, "", "of the joints' speed limits", True),
     "robot.max_following_error": Range(0.0, math.pi, "rad", lo_open=True),
     "robot.table_clearance": Range(0.0, 0.2, "m", "a hand's width above the table at most"),
+    "robot.contact_speed_fraction": Range(0.0, 1.0, "", "a fraction of the speed limits",
+                                          lo_open=True),
     "user.linear_gain": Range(0.0, 1000.0, "1/m", "full deflection at 1 mm of error", True),
     "user.angular_gain": Range(0.0, 1000.0, "1/rad", "full deflection at 1 mrad of error", True),
     "user.rationality": Range(0.0, math.inf, "", ".inf is an optimal user"),

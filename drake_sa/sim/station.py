@@ -318,12 +318,14 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None,
     # for no speed past the URDF's limits; it brings the arm to rest on a safety stop.
     v_limits = control_plant.GetVelocityUpperLimits()
     interpolator = builder.AddNamedSystem("desired_state", ServoReference(
-        period, v_limits, upper_v, kp, kd, lower, upper))
+        period, v_limits, upper_v, kp, kd, lower, upper, scenario.robot.contact_speed_fraction))
     builder.Connect(diff_ik.GetOutputPort("joint_positions"),
                     interpolator.GetInputPort("q_commanded"))
     for name in ("use_robot_state", "restart_state"):
         builder.Connect(guard.GetOutputPort(name), interpolator.GetInputPort(name))
     builder.Connect(plant.get_state_output_port(robot), interpolator.GetInputPort("robot_state"))
+    builder.Connect(plant.get_generalized_contact_forces_output_port(robot),
+                    interpolator.GetInputPort("external_torque"))
     builder.Connect(interpolator.GetOutputPort("desired_state"),
                     plant.get_desired_state_input_port(robot))
     # The safety monitor: the arm's measured speeds and positions against the URDF's limits.

@@ -189,9 +189,9 @@ def test_a_hand_driven_into_the_table_stops_above_it():
     # With the zone the hand comes to rest at its 5 mm floor, dipping to 3.3 mm as the servo
     # lags the stop; it touches nothing and never lags far enough to restart.
     assert 0.002 <= hand <= 0.0055 and force == 0.0 and resets == 0, (hand, force, resets)
-    # Without it the same command presses the hand 3.5 cm into the compliant top at 290 N,
-    # with 9 restarts of the following-error guard.
-    assert unprotected[0] < -0.02 and unprotected[2] > 100.0 and unprotected[3] > 0, unprotected
+    # Without it the same command presses the hand 1.7 cm into the compliant top at 180 N
+    # (slowed down by the contact), with 3 restarts of the following-error guard.
+    assert unprotected[0] < -0.01 and unprotected[2] > 100.0 and unprotected[3] > 0, unprotected
 
 
 @pytest.mark.parametrize("V", [[0, 0, 0, 0, 0, -0.15], [0, 0, 0, 0, 0.15, -0.1]],

@@ -15,7 +15,9 @@ from drake_sa.sim.scenario import load_scenario
 from drake_sa.sim.station import build_station
 from drake_sa.sim.systems.servo_reference import (
     ACCELERATION_PER_SPEED_LIMIT,
+    CONTACT_HOLD_S,
     ServoReference,
+    pushed,
     ramp_acceleration,
     ramp_at,
     reference_velocity,
@@ -98,12 +100,13 @@ def test_the_speed_limit_bounds_what_the_position_error_adds():
 class Reference:
     """A ServoReference driven by hand, one control tick at a time."""
 
-    def __init__(self, q0):
-        self.dut = ServoReference(PERIOD, V_MAX, V_REF, KP, KD, LOWER, UPPER)
+    def __init__(self, q0, contact_speed_fraction=None):
+        self.dut = ServoReference(PERIOD, V_MAX, V_REF, KP, KD, LOWER, UPPER,
+                                  contact_speed_fraction)
         self.context = self.dut.CreateDefaultContext()
         self.fixed = {name: self.dut.GetInputPort(name).FixValue(
             self.context, np.zeros(self.dut.GetInputPort(name).size()))
-            for name in ("q_commanded", "restart_state", "robot_state", "stop")}
+            for name in ("q_commanded", "restart_state", "robot_state", "external_torque", "stop")}
         self.reseed = self.dut.GetInputPort("use_robot_state").FixValue(self.context, False)
         self.dut.set_initial_position(self.context, q0)
         self.set(q_commanded=q0, robot_state=np.concatenate([q0, np.zeros(2)]))
@@ -166,6 +169,53 @@ def test_the_reference_tracks_differential_ik_and_restarts_with_the_guard():
     assert np.all(np.abs(ref.desired(1.0)[2:]) <= A_MAX * PERIOD + 1e-12)
 
 
+def test_a_push_counts_as_contact_past_five_percent_of_the_limit_through_the_damping():
+    moved = np.array([True, True])
+    # |τ|/kd over the limit: 1.3 N·m / 40 / 0.6 = 0.054 on joint 1; 1.1 N·m gives 0.046.
+    assert pushed([1.3, 0.0], KD, V_MAX, moved)
+    assert not pushed([-1.1, 0.0], KD, V_MAX, moved)
+    assert pushed([0.0, -0.41], KD, V_MAX, moved)  # 0.41 / 10 / 0.8 = 0.051
+    # A held joint (a finger gripping) never counts.
+    assert not pushed([0.0, 50.0], KD, V_MAX, np.array([True, False]))
+
+
+def test_in_contact_the_reference_slows_to_half_the_limits_for_the_hold():
+    q0 = np.array([1.0, 2.0])
+    ref = Reference(q0, contact_speed_fraction=0.5)
+    w = V_REF  # differential IK asks for the reference's cap on both joints
+    u = q0.copy()
+    speeds = []
+    for k in range(120):  # 3 s
+        if k == 40:  # 1 s in: a push on joint 2, 0.1 of its limit through kd, for one tick
+            ref.set(external_torque=[0.0, 0.1 * KD[1] * V_MAX[1]])
+        elif k == 41:
+            ref.set(external_torque=[0.0, 0.0])
+        u = u + w * PERIOD
+        ref.tick(u)
+        # The servo's bound never asks for more than the reference does.
+        assert np.all(np.abs(ref.desired(0.5)[2:]) <= V_REF + 1e-12)
+        speeds.append(np.abs(ref.desired(1.0)[2:]) / V_MAX)
+    speeds = np.array(speeds)
+    np.testing.assert_allclose(speeds[39], 0.95)  # at the cap before the push
+    # The update at tick 40 reads the push: that period brakes both joints by 0.25 of their
+    # limits (10/s × 0.025 s, the acceleration limit), the next reaches half the limits, and
+    # they stay there for the 0.5 s hold (periods 40 to 59); then back up at the same rate.
+    hold = round(CONTACT_HOLD_S / PERIOD)
+    np.testing.assert_allclose(speeds[40], 0.7)
+    np.testing.assert_allclose(speeds[41:40 + hold], 0.5)
+    np.testing.assert_allclose(speeds[40 + hold:42 + hold], [[0.75, 0.75], [0.95, 0.95]])
+    np.testing.assert_allclose(speeds[-1], 0.95)
+    # Without the slowing down the push changes nothing.
+    ref = Reference(q0)
+    u = q0.copy()
+    for k in range(60):
+        ref.set(external_torque=[0.0, 0.1 * KD[1] * V_MAX[1]] if k == 40 else [0.0, 0.0])
+        u = u + w * PERIOD
+        ref.tick(u)
+        if k >= 39:
+            np.testing.assert_allclose(np.abs(ref.desired(1.0)[2:]) / V_MAX, 0.95)
+
+
 def test_the_reference_gives_its_acceleration_for_the_feed_forward():
     q0 = np.array([1.0, 2.0])
     ref = Reference(q0)
@@ -193,7 +243,8 @@ def test_a_joint_held_still_keeps_the_limit_as_its_servo_bound():
     context = dut.CreateDefaultContext()
     dut.set_initial_position(context, np.array([1.0, 2.0]))
     for name, value in (("q_commanded", [1.0, 2.0]), ("restart_state", np.zeros(4)),
-                        ("robot_state", [1.0, 2.05, 0.0, 0.0]), ("stop", [0.0])):
+                        ("robot_state", [1.0, 2.05, 0.0, 0.0]), ("external_torque", [0.0, 0.0]),
+                        ("stop", [0.0])):
         dut.GetInputPort(name).FixValue(context, np.asarray(value, float))
     dut.GetInputPort("use_robot_state").FixValue(context, False)
     np.testing.assert_allclose(dut.GetOutputPort("desired_state").Eval(context),

@@ -17,6 +17,11 @@ ACCELERATION_PER_SPEED_LIMIT = 10.0
 #: The reference closes its lag on differential IK's configuration at this rate [1/s]: after a
 #: velocity it could not take at once, it catches up with a 0.1 s time constant. Our choice.
 CATCH_UP_GAIN = 10.0
+#: The arm is in contact when an external torque on a joint the reference moves would, through
+#: the servo's damping, move it at more than this fraction of its speed limit (|τ_ext|/kd), and
+#: it counts as in contact for :data:`CONTACT_HOLD_S` after the last such tick.
+CONTACT_PUSH_FRACTION = 0.05
+CONTACT_HOLD_S = 0.5
 
 
 def reference_velocity(q0: np.ndarray, v0: np.ndarray, u: np.ndarray, w: np.ndarray,
@@ -76,6 +81,15 @@ def speed_limited(x_desired: np.ndarray, q: np.ndarray, kp: np.ndarray, kd: np.n
     return np.concatenate([q_d, v_d])
 
 
+def pushed(external_torque: np.ndarray, kd: np.ndarray, v_max: np.ndarray,
+           moved: np.ndarray) -> bool:
+    """Whether an external torque pushes one of the ``moved`` joints hard enough to count as
+    contact: |τ_ext|/kd, the speed it adds through the servo's damping, over
+    :data:`CONTACT_PUSH_FRACTION` of the joint's limit."""
+    push = np.abs(np.asarray(external_torque, float)) / (kd * v_max)
+    return bool(np.any(moved & (push > CONTACT_PUSH_FRACTION)))
+
+
 class ServoReference(LeafSystem):
     """The PD servo's desired state: differential IK's configurations followed within the
     joints' speed and acceleration limits, restarted with the guard, held on a stop.
@@ -100,7 +114,13 @@ class ServoReference(LeafSystem):
     inertia matrix, which the PD alone corrects only once the joint is off its speed (with the
     servo bounded at ``v_max``, joint 4 reached 1.046× and joint 1 1.002× of their limits with
     nothing touching the arm). Joints the reference holds still (a cap of 0, the fingers) keep
-    ``v_max`` as the bound, so that the servo still holds them against a push. Once ``stop`` is
+    ``v_max`` as the bound, so that the servo still holds them against a push. Contact is what
+    the headroom does not cover: an object or the table pushing on the arm (its joint torques,
+    ``external_torque``) gives the servo's damping way, and a fingertip sliding on an object
+    took joints to 1.07× and 1.13× of their limits. So while the arm is in contact
+    (:func:`pushed`, held :data:`CONTACT_HOLD_S`) the reference and the servo's bound come down
+    to ``contact_speed_fraction`` of the limits, braking within the acceleration limits, as a
+    collaborative arm slows down on a contact. Once ``stop`` is
     set it brings the arm to rest from its measured state, braking at that acceleration, and
     holds it there.
 
@@ -112,6 +132,7 @@ class ServoReference(LeafSystem):
         - use_robot_state
         - restart_state
         - robot_state
+        - external_torque
         - stop
         output_ports:
         - desired_state
@@ -119,7 +140,9 @@ class ServoReference(LeafSystem):
 
     ``q_commanded`` (n) is differential IK's ``joint_positions``; ``use_robot_state`` (bool) and
     ``restart_state`` (2n) are the FollowingErrorGuard's outputs of those names;
-    ``robot_state`` (2n) the measured [q, v]; ``stop`` (1) stops the arm once > 0.5 (the
+    ``robot_state`` (2n) the measured [q, v]; ``external_torque`` (n) the generalized forces of
+    contact on the arm (what the JACO's joint torque sensors measure beyond the arm's own
+    dynamics; the plant's, a step old); ``stop`` (1) stops the arm once > 0.5 (the
     JointLimitMonitor's ``stopped``); ``desired_state`` (2n) is the plant's desired state input;
     ``desired_acceleration`` (n) the reference's acceleration over the current period, for the
     servo's inverse-dynamics feed-forward.
@@ -127,7 +150,8 @@ class ServoReference(LeafSystem):
     """
 
     def __init__(self, period: float, v_max: np.ndarray, v_ref: np.ndarray, kp: np.ndarray,
-                 kd: np.ndarray, lower: np.ndarray, upper: np.ndarray):
+                 kd: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                 contact_speed_fraction: float | None = None):
         """
         Args:
             period: the control period [s].
@@ -136,6 +160,9 @@ class ServoReference(LeafSystem):
                 the servo is never asked past it (:func:`speed_limited`) where it is > 0.
             kp, kd: (n,) the servo's PD gains.
             lower, upper: (n,) the position limits the reference keeps (differential IK's).
+            contact_speed_fraction: in contact, the fraction of the limits the reference and
+                the servo's bound come down to (``robot.contact_speed_fraction``); None: no
+                slowing down in contact.
         """
         super().__init__()
         self._v_max, self._v_ref = np.asarray(v_max, float), np.asarray(v_ref, float)
@@ -151,19 +178,25 @@ class ServoReference(LeafSystem):
         self._a_max = ACCELERATION_PER_SPEED_LIMIT * self._v_max
         # The servo's bound: the reference's cap, or the limit for the joints held still.
         self._v_servo = np.where(self._v_ref > 0.0, self._v_ref, self._v_max)
+        # The same two caps while the arm is in contact.
+        slow = 1.0 if contact_speed_fraction is None else float(contact_speed_fraction)
+        self._v_ref_contact = np.minimum(self._v_ref, slow * self._v_max)
+        self._v_servo_contact = np.where(self._v_ref > 0.0, self._v_ref_contact, self._v_max)
         self._q_commanded = self.DeclareVectorInputPort("q_commanded", self._n)
         self._use_robot_state = self.DeclareAbstractInputPort("use_robot_state",
                                                               AbstractValue.Make(False))
         self._restart_state = self.DeclareVectorInputPort("restart_state", 2 * self._n)
         self._robot_state = self.DeclareVectorInputPort("robot_state", 2 * self._n)
+        self._external_torque = self.DeclareVectorInputPort("external_torque", self._n)
         self._stop = self.DeclareVectorInputPort("stop", 1)
         # The start of the current period: the reference's q and v, differential IK's
         # configuration then (its next minus this, over the period, is its velocity), the time;
-        # once stopped, 1 and where it comes to rest.
+        # once stopped, 1 and where it comes to rest; until when the arm counts as in contact.
         n = self._n
         self._slices = dict(q=slice(0, n), v=slice(n, 2 * n), u=slice(2 * n, 3 * n),
-                            t=3 * n, stopped=3 * n + 1, rest=slice(3 * n + 2, 4 * n + 2))
-        self._start = self.DeclareDiscreteState(4 * n + 2)
+                            t=3 * n, stopped=3 * n + 1, rest=slice(3 * n + 2, 4 * n + 2),
+                            contact_until=4 * n + 2)
+        self._start = self.DeclareDiscreteState(4 * n + 3)
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
         self.DeclareVectorOutputPort("desired_state", 2 * n, self._calc_desired_state)
         self.DeclareVectorOutputPort("desired_acceleration", n, self._calc_desired_acceleration)
@@ -172,11 +205,17 @@ class ServoReference(LeafSystem):
         """Starts the reference at rest at ``q``."""
         n = self._n
         context.SetDiscreteState(self._start, np.concatenate(
-            [q, np.zeros(n), q, [context.get_time(), 0.0], q]))
+            [q, np.zeros(n), q, [context.get_time(), 0.0], q, [-np.inf]]))
 
     def _read(self, context: Context) -> dict:
         x = context.get_discrete_state(self._start).value()
         return {key: x[index] for key, index in self._slices.items()}
+
+    def _caps(self, start: dict) -> tuple[np.ndarray, np.ndarray]:
+        """The period's speed caps: the reference's own and the servo's (slower in contact)."""
+        if start["contact_until"] > start["t"]:
+            return self._v_ref_contact, self._v_servo_contact
+        return self._v_ref, self._v_servo
 
     def _end_velocity(self, start: dict, u: np.ndarray) -> np.ndarray:
         """The velocity at the end of the period: toward differential IK's next configuration
@@ -185,38 +224,46 @@ class ServoReference(LeafSystem):
             u, w = start["rest"], np.zeros(self._n)
         else:
             w = (u - start["u"]) / self._period
-        return reference_velocity(start["q"], start["v"], u, w, self._period, self._v_ref,
-                                  self._a_max, self._lower, self._upper)
+        return reference_velocity(start["q"], start["v"], u, w, self._period,
+                                  self._caps(start)[0], self._a_max, self._lower, self._upper)
 
     def _update(self, context: Context, state: DiscreteValues) -> None:
         start = self._read(context)
         u = self._q_commanded.Eval(context)  # the configuration this period aimed at
         stopped, rest = start["stopped"], start["rest"]
+        v_cap = self._caps(start)[0]
         if stopped < 0.5 and self._stop.Eval(context)[0] > 0.5:
             x = self._robot_state.Eval(context)
             q1 = np.clip(x[:self._n], self._lower, self._upper)
-            v1 = np.clip(x[self._n:], -self._v_ref, self._v_ref)
+            v1 = np.clip(x[self._n:], -v_cap, v_cap)
             stopped, rest = 1.0, np.clip(stopping_point(q1, v1, self._a_max), self._lower,
                                          self._upper)
         elif stopped < 0.5 and self._use_robot_state.Eval(context):
             # Differential IK integrates from the guard's restart configuration from now on.
             q1 = self._restart_state.Eval(context)[:self._n]
-            v1 = np.clip(self._robot_state.Eval(context)[self._n:], -self._v_ref, self._v_ref)
+            v1 = np.clip(self._robot_state.Eval(context)[self._n:], -v_cap, v_cap)
             u = q1
         else:
             v1 = self._end_velocity(start, u)
             q1 = np.clip(ramp_at(start["q"], start["v"], v1, 1.0, self._period)[:self._n],
                          self._lower, self._upper)
-        state.set_value(self._start, np.concatenate([q1, v1, u, [context.get_time(), stopped],
-                                                     rest]))
+        t = context.get_time()
+        contact_until = start["contact_until"]
+        if pushed(self._external_torque.Eval(context), self._kd, self._v_max, self._v_ref > 0.0):
+            contact_until = t + CONTACT_HOLD_S
+        state.set_value(self._start, np.concatenate([q1, v1, u, [t, stopped], rest,
+                                                     [contact_until]]))
 
     def _calc_desired_state(self, context: Context, output: BasicVector) -> None:
         start = self._read(context)
         v1 = self._end_velocity(start, self._q_commanded.Eval(context))
         x = ramp_at(start["q"], start["v"], v1, (context.get_time() - start["t"]) / self._period,
                     self._period)
+        # In contact the servo's bound comes down with the reference's braking, not at once:
+        # a step in the bound would brake the arm harder than its acceleration limits.
+        bound = np.minimum(np.maximum(self._caps(start)[1], np.abs(x[self._n:])), self._v_servo)
         output.SetFromVector(speed_limited(x, self._robot_state.Eval(context)[:self._n],
-                                           self._kp, self._kd, self._v_servo))
+                                           self._kp, self._kd, bound))
 
     def _calc_desired_acceleration(self, context: Context, output: BasicVector) -> None:
         start = self._read(context)
