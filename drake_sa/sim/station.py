@@ -318,7 +318,8 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None,
     # for no speed past the URDF's limits; it brings the arm to rest on a safety stop.
     v_limits = control_plant.GetVelocityUpperLimits()
     interpolator = builder.AddNamedSystem("desired_state", ServoReference(
-        period, v_limits, upper_v, kp, kd, lower, upper, scenario.robot.contact_speed_fraction))
+        period, v_limits, upper_v, kp, kd, lower, upper, scenario.robot.contact_speed_fraction,
+        scenario.plant_config.time_step))
     builder.Connect(diff_ik.GetOutputPort("joint_positions"),
                     interpolator.GetInputPort("q_commanded"))
     for name in ("use_robot_state", "restart_state"):

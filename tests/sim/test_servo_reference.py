@@ -197,13 +197,14 @@ def test_in_contact_the_reference_slows_to_half_the_limits_for_the_hold():
         speeds.append(np.abs(ref.desired(1.0)[2:]) / V_MAX)
     speeds = np.array(speeds)
     np.testing.assert_allclose(speeds[39], 0.95)  # at the cap before the push
-    # The update at tick 40 reads the push: that period brakes both joints by 0.25 of their
-    # limits (10/s × 0.025 s, the acceleration limit), the next reaches half the limits, and
-    # they stay there for the 0.5 s hold (periods 40 to 59); then back up at the same rate.
+    # The contact check at tick 40 reads the push: that period brakes both joints by 0.25 of
+    # their limits (10/s × 0.025 s, the acceleration limit), the next reaches half the limits,
+    # and they stay there until the 0.5 s hold ends with period 58 (at 1.5 s); then back up at
+    # the same rate.
     hold = round(CONTACT_HOLD_S / PERIOD)
     np.testing.assert_allclose(speeds[40], 0.7)
-    np.testing.assert_allclose(speeds[41:40 + hold], 0.5)
-    np.testing.assert_allclose(speeds[40 + hold:42 + hold], [[0.75, 0.75], [0.95, 0.95]])
+    np.testing.assert_allclose(speeds[41:39 + hold], 0.5)
+    np.testing.assert_allclose(speeds[39 + hold:41 + hold], [[0.75, 0.75], [0.95, 0.95]])
     np.testing.assert_allclose(speeds[-1], 0.95)
     # Without the slowing down the push changes nothing.
     ref = Reference(q0)
@@ -214,6 +215,31 @@ def test_in_contact_the_reference_slows_to_half_the_limits_for_the_hold():
         ref.tick(u)
         if k >= 39:
             np.testing.assert_allclose(np.abs(ref.desired(1.0)[2:]) / V_MAX, 0.95)
+
+
+def test_contact_is_looked_for_every_plant_step_not_only_every_control_tick():
+    def speed_after_a_push(contact_check_period):
+        dut = ServoReference(PERIOD, V_MAX, V_REF, KP, KD, LOWER, UPPER, 0.5,
+                             contact_check_period)
+        simulator = Simulator(dut)
+        context = simulator.get_mutable_context()
+        q0 = np.array([1.0, 2.0])
+        dut.set_initial_position(context, q0)
+        ports = {name: dut.GetInputPort(name).FixValue(context, value) for name, value in (
+            ("q_commanded", q0 + 10.0), ("restart_state", np.zeros(4)),
+            ("robot_state", np.concatenate([q0, np.zeros(2)])), ("external_torque", np.zeros(2)),
+            ("stop", [0.0]))}
+        dut.GetInputPort("use_robot_state").FixValue(context, False)
+        simulator.AdvanceTo(1.001)  # long at the cap, 10 rad ahead; a period began at 1 s
+        ports["external_torque"].GetMutableData().set_value([0.0, 0.1 * KD[1] * V_MAX[1]])
+        simulator.AdvanceTo(1.005)
+        return np.abs(dut.GetOutputPort("desired_state").Eval(context)[2:]) / V_MAX
+
+    # Checked every 2 ms, the push is seen at 1.002 s and the period ramps down toward 0.7 of
+    # the limits instead: 0.95 − 0.25 × (0.005 / 0.025) = 0.90 at 1.005 s. Checked at the
+    # control ticks alone it runs on at the cap until the next, at 1.025 s.
+    np.testing.assert_allclose(speed_after_a_push(0.002), 0.90)
+    np.testing.assert_allclose(speed_after_a_push(None), 0.95)
 
 
 def test_the_reference_gives_its_acceleration_for_the_feed_forward():

@@ -19,7 +19,7 @@ ACCELERATION_PER_SPEED_LIMIT = 10.0
 CATCH_UP_GAIN = 10.0
 #: The arm is in contact when an external torque on a joint the reference moves would, through
 #: the servo's damping, move it at more than this fraction of its speed limit (|τ_ext|/kd), and
-#: it counts as in contact for :data:`CONTACT_HOLD_S` after the last such tick.
+#: it counts as in contact for :data:`CONTACT_HOLD_S` after the last step it was.
 CONTACT_PUSH_FRACTION = 0.05
 CONTACT_HOLD_S = 0.5
 
@@ -151,7 +151,8 @@ class ServoReference(LeafSystem):
 
     def __init__(self, period: float, v_max: np.ndarray, v_ref: np.ndarray, kp: np.ndarray,
                  kd: np.ndarray, lower: np.ndarray, upper: np.ndarray,
-                 contact_speed_fraction: float | None = None):
+                 contact_speed_fraction: float | None = None,
+                 contact_check_period: float | None = None):
         """
         Args:
             period: the control period [s].
@@ -163,6 +164,9 @@ class ServoReference(LeafSystem):
             contact_speed_fraction: in contact, the fraction of the limits the reference and
                 the servo's bound come down to (``robot.contact_speed_fraction``); None: no
                 slowing down in contact.
+            contact_check_period: how often contact is looked for [s] (the plant's step;
+                default: ``period``). A control period is too long: a fingertip that struck the
+                table just after a tick pushed joint 4 to 1.024× before the next.
         """
         super().__init__()
         self._v_max, self._v_ref = np.asarray(v_max, float), np.asarray(v_ref, float)
@@ -191,13 +195,17 @@ class ServoReference(LeafSystem):
         self._stop = self.DeclareVectorInputPort("stop", 1)
         # The start of the current period: the reference's q and v, differential IK's
         # configuration then (its next minus this, over the period, is its velocity), the time;
-        # once stopped, 1 and where it comes to rest; until when the arm counts as in contact.
+        # once stopped, 1 and where it comes to rest.
         n = self._n
         self._slices = dict(q=slice(0, n), v=slice(n, 2 * n), u=slice(2 * n, 3 * n),
-                            t=3 * n, stopped=3 * n + 1, rest=slice(3 * n + 2, 4 * n + 2),
-                            contact_until=4 * n + 2)
-        self._start = self.DeclareDiscreteState(4 * n + 3)
+                            t=3 * n, stopped=3 * n + 1, rest=slice(3 * n + 2, 4 * n + 2))
+        self._start = self.DeclareDiscreteState(4 * n + 2)
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
+        # Until when the arm counts as in contact, looked at every plant step.
+        self._contact_until = self.DeclareDiscreteState([-np.inf])
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            self._period if contact_check_period is None else float(contact_check_period), 0.0,
+            self._check_contact)
         self.DeclareVectorOutputPort("desired_state", 2 * n, self._calc_desired_state)
         self.DeclareVectorOutputPort("desired_acceleration", n, self._calc_desired_acceleration)
 
@@ -205,19 +213,26 @@ class ServoReference(LeafSystem):
         """Starts the reference at rest at ``q``."""
         n = self._n
         context.SetDiscreteState(self._start, np.concatenate(
-            [q, np.zeros(n), q, [context.get_time(), 0.0], q, [-np.inf]]))
+            [q, np.zeros(n), q, [context.get_time(), 0.0], q]))
+        context.SetDiscreteState(self._contact_until, [-np.inf])
 
     def _read(self, context: Context) -> dict:
         x = context.get_discrete_state(self._start).value()
         return {key: x[index] for key, index in self._slices.items()}
 
-    def _caps(self, start: dict) -> tuple[np.ndarray, np.ndarray]:
-        """The period's speed caps: the reference's own and the servo's (slower in contact)."""
-        if start["contact_until"] > start["t"]:
+    def _caps(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
+        """The speed caps now: the reference's own and the servo's (slower in contact). A change
+        within a period changes the velocity the period ramps to, so the reference's velocity
+        steps by at most a period's acceleration."""
+        if context.get_discrete_state(self._contact_until).GetAtIndex(0) > context.get_time():
             return self._v_ref_contact, self._v_servo_contact
         return self._v_ref, self._v_servo
 
-    def _end_velocity(self, start: dict, u: np.ndarray) -> np.ndarray:
+    def _check_contact(self, context: Context, state: DiscreteValues) -> None:
+        if pushed(self._external_torque.Eval(context), self._kd, self._v_max, self._v_ref > 0.0):
+            state.set_value(self._contact_until, [context.get_time() + CONTACT_HOLD_S])
+
+    def _end_velocity(self, context: Context, start: dict, u: np.ndarray) -> np.ndarray:
         """The velocity at the end of the period: toward differential IK's next configuration
         ``u``, or once stopped toward where it comes to rest."""
         if start["stopped"] > 0.5:
@@ -225,13 +240,14 @@ class ServoReference(LeafSystem):
         else:
             w = (u - start["u"]) / self._period
         return reference_velocity(start["q"], start["v"], u, w, self._period,
-                                  self._caps(start)[0], self._a_max, self._lower, self._upper)
+                                  self._caps(context)[0], self._a_max, self._lower,
+                                  self._upper)
 
     def _update(self, context: Context, state: DiscreteValues) -> None:
         start = self._read(context)
         u = self._q_commanded.Eval(context)  # the configuration this period aimed at
         stopped, rest = start["stopped"], start["rest"]
-        v_cap = self._caps(start)[0]
+        v_cap = self._caps(context)[0]
         if stopped < 0.5 and self._stop.Eval(context)[0] > 0.5:
             x = self._robot_state.Eval(context)
             q1 = np.clip(x[:self._n], self._lower, self._upper)
@@ -244,28 +260,25 @@ class ServoReference(LeafSystem):
             v1 = np.clip(self._robot_state.Eval(context)[self._n:], -v_cap, v_cap)
             u = q1
         else:
-            v1 = self._end_velocity(start, u)
+            v1 = self._end_velocity(context, start, u)
             q1 = np.clip(ramp_at(start["q"], start["v"], v1, 1.0, self._period)[:self._n],
                          self._lower, self._upper)
-        t = context.get_time()
-        contact_until = start["contact_until"]
-        if pushed(self._external_torque.Eval(context), self._kd, self._v_max, self._v_ref > 0.0):
-            contact_until = t + CONTACT_HOLD_S
-        state.set_value(self._start, np.concatenate([q1, v1, u, [t, stopped], rest,
-                                                     [contact_until]]))
+        state.set_value(self._start, np.concatenate([q1, v1, u, [context.get_time(), stopped],
+                                                     rest]))
 
     def _calc_desired_state(self, context: Context, output: BasicVector) -> None:
         start = self._read(context)
-        v1 = self._end_velocity(start, self._q_commanded.Eval(context))
+        v1 = self._end_velocity(context, start, self._q_commanded.Eval(context))
         x = ramp_at(start["q"], start["v"], v1, (context.get_time() - start["t"]) / self._period,
                     self._period)
         # In contact the servo's bound comes down with the reference's braking, not at once:
         # a step in the bound would brake the arm harder than its acceleration limits.
-        bound = np.minimum(np.maximum(self._caps(start)[1], np.abs(x[self._n:])), self._v_servo)
+        bound = np.minimum(np.maximum(self._caps(context)[1], np.abs(x[self._n:])),
+                           self._v_servo)
         output.SetFromVector(speed_limited(x, self._robot_state.Eval(context)[:self._n],
                                            self._kp, self._kd, bound))
 
     def _calc_desired_acceleration(self, context: Context, output: BasicVector) -> None:
         start = self._read(context)
-        v1 = self._end_velocity(start, self._q_commanded.Eval(context))
+        v1 = self._end_velocity(context, start, self._q_commanded.Eval(context))
         output.SetFromVector(ramp_acceleration(start["v"], v1, self._period))
