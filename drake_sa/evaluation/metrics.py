@@ -63,14 +63,18 @@ def accuracy_at(times: np.ndarray, beliefs: np.ndarray, goal: int,
     return {f"{f:g}": bool(lead[max(i, 0)]) for f, i in zip(fractions, index)}
 
 
-def fixation_goal_share(labels: np.ndarray, goal_label: int, target_labels: tuple[int, ...]
-                        ) -> float | None:
+def fixation_goal_share(labels: np.ndarray, goal_label: int, target_labels: tuple[int, ...],
+                        bridged_labels: tuple[int, ...] = ()) -> float | None:
     """Share of fixations on the goal: runs of one fixation-target label, as HARMONIC counts.
 
-    ``labels`` is the per-sample gaze label; samples whose label is not a fixation target
-    (saccades, blinks) separate fixations. None when there was no fixation at all.
+    ``labels`` is the per-sample gaze label. Samples whose label is in ``bridged_labels`` (the
+    simulated eyes' blinks) are dropped first, so a fixation runs on across them, as a fixation
+    detector that drops low-confidence samples sees it (drake_sa.humans.eyes, "How fixations are
+    counted"); the other samples whose label is not a fixation target (saccades) separate
+    fixations. None when there was no fixation at all.
     """
     labels = np.asarray(labels).astype(int)
+    labels = labels[~np.isin(labels, bridged_labels)]
     is_target = np.isin(labels, target_labels)
     starts = is_target & np.concatenate([[True], labels[1:] != labels[:-1]])
     if not np.any(starts):

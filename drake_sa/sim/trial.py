@@ -268,7 +268,8 @@ def _gaze_metrics(trial: TrialDiagram, context: Context, logs: dict) -> dict:
     if "gaze_label" in logs:  # the simulated eyes know what they looked at; a recording doesn't
         labels = logs["gaze_label"].data()[0]
         metrics["goal_fixation_share"] = fixation_goal_share(
-            labels, int(GazeLabel.GOAL), tuple(int(t) for t in TARGETS))
+            labels, int(GazeLabel.GOAL), tuple(int(t) for t in TARGETS),
+            bridged_labels=(int(GazeLabel.BLINK),))
         metrics["gaze_frames"] = int(labels.size)
     return metrics
 

@@ -37,8 +37,13 @@ def test_input_metrics():
 
 
 def test_fixation_goal_share_counts_fixations_not_samples():
-    # Labels: 0 goal, 1 end effector, 5 saccade, 6 blink. Fixations: [1 1 1] [0 0] [1] [1] [0]
-    # (the blink splits the end-effector fixation): 2 of 5 on the goal.
-    labels = [1, 1, 1, 5, 0, 0, 5, 1, 6, 1, 5, 0]
-    assert fixation_goal_share(labels, 0, (0, 1, 2, 3, 4)) == pytest.approx(2 / 5)
+    # Labels: 0 goal, 1 end effector, 5 saccade, 6 blink. With blinks bridged (as the trial
+    # counts): [1 1 1] [0 0] [1 (6) 1] [0 (6 6) 0], 2 of 4 on the goal; a blink between two
+    # labels still leaves two fixations ([1] (6) [0]).
+    labels = [1, 1, 1, 5, 0, 0, 5, 1, 6, 1, 5, 0, 6, 6, 0]
+    assert fixation_goal_share(labels, 0, (0, 1, 2, 3, 4), (6,)) == pytest.approx(2 / 4)
+    assert fixation_goal_share([1, 6, 0], 0, (0, 1, 2, 3, 4), (6,)) == pytest.approx(1 / 2)
+    # Unbridged, a blink splits a fixation: [1 1 1] [0 0] [1] [1] [0] [0], 3 of 6.
+    assert fixation_goal_share(labels, 0, (0, 1, 2, 3, 4)) == pytest.approx(3 / 6)
     assert fixation_goal_share([5, 5, 6], 0, (0, 1, 2, 3, 4)) is None
+    assert fixation_goal_share([6, 6], 0, (0, 1, 2, 3, 4), (6,)) is None
