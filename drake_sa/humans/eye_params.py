@@ -57,9 +57,6 @@ class GazeUserParams:
     robot_share: float = 0.10
     #: HARMONIC: 10% of trials had no fixation on the goal at all.
     no_goal_fixation_trial_rate: float = 0.10
-    #: Ours: the trial length [s] (start to the hand's arrival) at which goal_fixation_share is
-    #: matched, forced glance and lead included (see the module docstring).
-    share_reference_trial_s: float = 10.0
 
     # --- fixations and saccades ---
     #: Mean fixation duration [s]. Natural-task fixations are typically 200–400 ms (Land &
@@ -186,34 +183,79 @@ class GazeUserParams:
 DEFAULT_PARAMS = GazeUserParams()
 
 
-def free_goal_probability(params: GazeUserParams) -> float:
-    """Probability that a free fixation of a normal (not no-goal) trial picks the goal.
+#: The largest free goal probability: just below 1, so that a free fixation is a draw that can
+#: still land elsewhere (the other targets' probabilities are scaled by 1 − p).
+MAX_FREE_GOAL_PROBABILITY = math.nextafter(1.0, 0.0)
 
-    In a trial of length T = ``share_reference_trial_s`` with F forced goal fixations (glance,
-    lead) taking T_F, about N = (T − T_F)/(fixation + saccade mean) + 1 free fixations are drawn.
-    A trigger that finds the eyes already on the goal (probability p) extends that fixation
-    instead of adding one, so a normal trial has G = p·N + F·(1 − p) goal fixations out of
-    N + F·(1 − p). Matching G/(N + F·(1 − p)) = s/(1 − r) (s the share, r the no-goal rate, so
-    that the share over all trials is s) gives p = (s'·(N + F) − F)/(N − F·(1 − s')), s' =
-    s/(1 − r); it is clipped at 0 where the forced fixations alone exceed the share. (Triggers
-    that redirect a saccade begun within the step add no fixation either; at 30 Hz that moves
-    the share by ~0.001, and we neglect it.)
-    """
+
+def normal_trial_goal_share(params: GazeUserParams) -> float:
+    """The goal share a normal (not no-goal) trial aims at: s' = s/(1 − r), s the share and r
+    the no-goal rate, so that with the no-goal trials' 0 the share over all trials is s."""
     s, r = params.goal_fixation_share, params.no_goal_fixation_trial_rate
-    if r >= 1.0:
-        return 0.0
-    forced = [(params.initial_glance_s, params.initial_glance_s > 0),
-              (params.grasp_lead_s, params.grasp_lead_s > 0)]
-    F = sum(on for _, on in forced)
-    T_F = sum(d + params.saccade_max_s for d, on in forced if on)
-    cycle = params.fixation_mean_s + params.saccade_mean_s()
-    N = max(params.share_reference_trial_s - T_F, 0.0) / cycle + 1.0
-    s_normal = min(s / (1.0 - r), 1.0)
-    denominator = N - F * (1.0 - s_normal)
-    if denominator <= 0.0:  # a reference trial too short for more than the forced fixations
-        return 0.0
-    p = (s_normal * (N + F) - F) / denominator
-    return float(min(max(p, 0.0), 1.0))
+    return 0.0 if r >= 1.0 else min(s / (1.0 - r), 1.0)
+
+
+def fixation_cycle(params: GazeUserParams) -> tuple[float, float]:
+    """A free fixation's cycle (its saccade, then the fixation): the mean [s] and the squared
+    coefficient of variation (the gamma fixation's variance mean²/shape plus the uniform
+    saccade's (max − min)²/12, over the mean²)."""
+    mean = params.fixation_mean_s + params.saccade_mean_s()
+    variance = (params.fixation_mean_s ** 2 / params.fixation_shape
+                + (params.saccade_max_s - params.saccade_min_s) ** 2 / 12.0)
+    return mean, variance / mean ** 2
+
+
+def expected_free_fixations(free_time_s: float, cycle_mean_s: float, cycle_cv2: float
+                            ) -> float:
+    """How many free fixations are expected to start in the next ``free_time_s`` [s], the one
+    starting now included: N = R/c + (1 + cv²)/2, at least 1 (inf for an unbounded time).
+
+    The fixations are a renewal process of cycle mean c (squared coefficient of variation cv²)
+    started now, whose expected number of renewals in (0, R] is R/c + (cv² − 1)/2 once R is a
+    cycle or two; with the one now that is the N above. (For R of less than a cycle the exact
+    number is 1 + P(cycle < R), within 0.1 of N at the defaults.)
+    """
+    if math.isinf(free_time_s):
+        return math.inf
+    return max(free_time_s / cycle_mean_s + 0.5 * (1.0 + cycle_cv2), 1.0)
+
+
+def free_goal_probability(target_share: float, fixations: int, goal_fixations: float,
+                          free_to_come: float, forced_to_come: int) -> float:
+    """Probability that the free fixation starting now picks the goal, such that the trial's
+    share of fixations on the goal is expected to end at ``target_share`` (s).
+
+    So far the trial has had n = ``fixations`` fixations, g = ``goal_fixations`` of them on the
+    goal (the eyes count each free one as its goal probability, so g need not be whole:
+    :mod:`drake_sa.humans.eyes`, "What goal_fixation_share means"). To come are
+    N = ``free_to_come`` free fixations, this one included (at least 1), each taken to pick the
+    goal with the same p, and F = ``forced_to_come`` forced ones (the glance, the grasp lead),
+    on the goal; a forced fixation that finds the eyes already on the goal (probability p)
+    extends that fixation rather than adding one. The share at the end is then
+
+        f(p) = (g + p·N + F·(1 − p)) / (n + N + F·(1 − p)),
+
+    monotone in p (its derivative's numerator, (N − F)(n + N + F) + F(g + F), does not depend on
+    p). f(p) = s gives p = (s·(n + N + F) − g − F) / (N − F·(1 − s)); where no p in [0, 1]
+    reaches s, p is the end of [0, 1] whose share is nearer. Then clipped to [0, 1)
+    (:data:`MAX_FREE_GOAL_PROBABILITY`). N = inf (no estimate of the arrival: the rest of the
+    trial unbounded, where the counts so far and the forced fixations weigh nothing) gives s.
+    """
+    s, n, g, N, F = target_share, fixations, goal_fixations, free_to_come, forced_to_come
+    if not 0 <= g <= n or F < 0 or not N >= 1.0:
+        raise ValueError(f"free_goal_probability: need 0 ≤ g ≤ n, F ≥ 0 and N ≥ 1, got "
+                         f"n={n}, g={g}, N={N}, F={F}")
+    if math.isinf(N):
+        return float(min(max(s, 0.0), MAX_FREE_GOAL_PROBABILITY))
+
+    def share(p: float) -> float:
+        return (g + p * N + F * (1.0 - p)) / (n + N + F * (1.0 - p))
+
+    slope = N - F * (1.0 - s)
+    p = (s * (n + N + F) - g - F) / slope if slope != 0.0 else math.nan
+    if not 0.0 <= p <= 1.0:  # out of reach: the nearer end (f is monotone)
+        p = 0.0 if abs(share(0.0) - s) <= abs(share(1.0) - s) else 1.0
+    return float(min(p, MAX_FREE_GOAL_PROBABILITY))
 
 
 #: The fixation-target shares, which sum to 1.
@@ -237,12 +279,14 @@ def params_with(overrides: dict[str, float], base: GazeUserParams = DEFAULT_PARA
     return GazeUserParams(**values)
 
 
-def fixation_probabilities(params: GazeUserParams, num_objects: int,
-                           no_goal_trial: bool) -> np.ndarray:
+def fixation_probabilities(params: GazeUserParams, num_objects: int, no_goal_trial: bool,
+                           goal_probability: float | None = None) -> np.ndarray:
     """Probabilities (5,) that a free fixation picks each of :data:`TARGETS`.
 
-    Non-goal targets keep the ratios of their shares (so their shares of all fixations hold at
-    any trial length); with a single object the other-objects share goes to the rest likewise.
+    The goal's is ``goal_probability`` (:func:`free_goal_probability` of the trial so far; None:
+    that of an unbounded trial, :func:`normal_trial_goal_share`), 0 in a no-goal trial. Non-goal
+    targets share the rest in the ratios of their shares (so their shares of all fixations hold
+    at any trial length); with a single object the other-objects share goes to the rest likewise.
     """
     shares = params.shares().copy()
     if num_objects < 2:
@@ -252,7 +296,15 @@ def fixation_probabilities(params: GazeUserParams, num_objects: int,
     if rest.sum() <= 0.0:
         rest[GazeLabel.END_EFFECTOR] = 1.0
     rest /= rest.sum()
-    p_goal = 0.0 if no_goal_trial else free_goal_probability(params)
+    if no_goal_trial:
+        p_goal = 0.0
+    elif goal_probability is None:
+        p_goal = min(normal_trial_goal_share(params), MAX_FREE_GOAL_PROBABILITY)
+    elif 0.0 <= goal_probability < 1.0:
+        p_goal = float(goal_probability)
+    else:
+        raise ValueError(f"fixation_probabilities: goal probability {goal_probability} is "
+                         "not in [0, 1)")
     probs = (1.0 - p_goal) * rest
     probs[GazeLabel.GOAL] = p_goal
     return probs

@@ -37,6 +37,15 @@ class GazeState(NamedTuple):
     bias_x: float  # tracker offset [rad], rotation about the head's x axis (vertical error)
     bias_y: float  # about the head's y axis (horizontal error)
     fixation_index: int  # k: the current fixation is the k-th since t0 (from 0)
+    # What a free fixation's goal probability is set from (eyes.py, "What goal_fixation_share
+    # means"): the fixations seen in the frames up to t, counted as the trial's counter counts
+    # them (runs of one target label, blinks bridged); how many of them were on the goal, each
+    # free one counted as its goal probability (1 if forced); the current fixation's such
+    # weight; and the label of the last frame that was not a blink (−1: none yet).
+    fixations_seen: int
+    expected_goal_fixations: float
+    current_goal_expectation: float
+    last_label: int
     kind: int
     index: int
     offset: tuple[float, float, float]
@@ -95,8 +104,8 @@ class GazeState(NamedTuple):
 
 _TRIPLES = frozenset({"offset", "u", "prev_offset", "prev_u"})
 _BOOLS = frozenset({"no_goal_trial", "glance_done", "in_saccade", "blinking"})
-_INTS = frozenset({"goal", "num_objects", "fixation_index", "kind", "index", "prev_kind",
-                   "prev_index", "forced", "blink_index"})
+_INTS = frozenset({"goal", "num_objects", "fixation_index", "fixations_seen", "last_label",
+                   "kind", "index", "prev_kind", "prev_index", "forced", "blink_index"})
 #: Length of :meth:`GazeState.to_vector`.
 STATE_SIZE = sum(3 if name in _TRIPLES else 1 for name in GazeState._fields)
 

@@ -29,12 +29,39 @@ What ``goal_fixation_share`` means
 ----------------------------------
 It is the share of *all fixations*, over *all trials* (no-goal trials included, forced fixations
 included), that are on the goal: HARMONIC's 16% counts fixations found by a fixation detector, in
-every trial. The probability that a *free* fixation picks the goal,
-:func:`free_goal_probability`, is derived from it so that this holds in expectation for trials of
-``share_reference_trial_s`` (from the start to the hand's arrival, with one glance and one lead):
-in shorter trials the forced fixations weigh more and the share is higher, in longer ones lower.
-The other shares are matched exactly at any length (the free non-goal probabilities are the
-shares scaled by a common factor).
+every trial. A normal trial aims at s' = s/(1 − r) (s the share, r the no-goal rate), so that
+with the no-goal trials' 0 the share over all trials is s, and it does so at the trial's actual
+length, whatever the layout or the user's speed. Each free fixation picks the goal with the
+probability :func:`goal_probability_now` sets from what the eyes know when it starts: the
+fixations so far, how many of them were on the goal, the forced ones still to come, and how many
+free ones fit before them, from the hand's estimated time to arrival, the planned first input and
+the mean fixation cycle; p is such that the trial's share is expected to end at s'
+(:func:`~drake_sa.humans.eye_params.free_goal_probability`). Until the hand's time to arrival is
+known (it has not moved) no free time is counted after the glance: the forced fixations would
+then weigh as much as they can, and the eyes pick the goal only where the share so far is behind
+even so, because a share pushed above s' by early goal fixations cannot come down in a short
+trial, while one below it can still be made up. For the same reason the goal fixations so far
+count each free fixation as its goal probability, not as where it landed: were the rule to react
+to its own draws, it would make up a missing goal fixation late in a short trial but could not
+undo one drawn early (p ≥ 0), and trials of 5 s would end at 0.20 instead of 0.18. The rule aims
+at the eyes' own statistic (the count below), not at anything the gaze is used for. The other
+shares hold at any length too (the free non-goal probabilities are the shares scaled by a common
+factor).
+
+*How fixations are counted* (the rule the simulator and the trial's counter,
+:func:`drake_sa.evaluation.metrics.fixation_goal_share`, share): a fixation is a run of frames
+on one target label; a saccade ends it, a blink does not. That is how Pupil's fixation detector
+treats a blink: it drops the samples below its confidence threshold (a blink's) before it looks
+for fixations, and has no rule about gaps in time, so the samples either side of a blink inside a
+steady fixation are one fixation as long as they stay within its dispersion and duration limits.
+(Its duration limit does split long fixations, and its minimum drops short ones; HARMONIC does
+not say which limits its 16% was counted with, so the count here has neither: one look is one
+fixation.) The eyes do not move during a blink, so a blink inside the held grasp lead leaves it
+one fixation. The eyes count their fixations the same way, frame by frame
+(``GazeState.fixations_seen``), so the two agree exactly, also where a label run is not one
+fixation of the simulator's: two consecutive fixations on the same kind of target run together
+when the saccade between them falls between two frames or inside a blink, and a fixation inside
+a blink is not seen (together about 2% of the fixations at the defaults).
 
 Randomness and determinism
 --------------------------
@@ -42,12 +69,16 @@ Nothing draws from a shared generator. Each random *event* has its own stream of
 seed (:func:`drake_sa.common.seeding.random_stream`): the trial (no-goal flag, tracker bias) from
 ``gaze/trial``, fixation k (target, saccade and fixation durations, landing offset) from
 ``gaze/fixation/<k>``, blink j (gap, duration) from ``gaze/blink/<j>``; each stream always makes
-the same draws in the same order. The state keeps the counters k and j and the *continuous* end
-times of the current fixation and blink, and :func:`step_gaze` processes every event that falls
-inside the step at its own time. So the sequence of fixations and blinks is a function of the seed
-alone, and their times do not depend on the step size either, except where a trigger (glance,
-lead, release, goal change) interrupts: a trigger acts at a step boundary (see
-:func:`step_gaze`), so what follows it shifts with the step size by less than a step.
+the same draws in the same order. The state keeps the counters k and j, the counts of fixations
+and goal fixations a free fixation's goal probability is set from, and the *continuous* end times
+of the current fixation and blink, and :func:`step_gaze` processes every event that falls inside
+the step at its own time. So the sequence of fixations and blinks is a function of the seed and
+of what the eyes are told (the goal, the first input, the hand's time to arrival) alone, and
+their times do not depend on the step size either, except where a trigger (glance, lead,
+release, goal change) interrupts: a trigger acts at a step boundary (see :func:`step_gaze`), so
+what follows it shifts with the step size by less than a step. Their *targets* may: the goal
+probability is set from the fixations counted in the frames, which depend on the frame rate
+(above), and from the triggers' mean delay of half a step.
 Stepping is a pure function of (state, seed, params, t, dt, context): stepping again from the same
 state gives the same state, which is what a LeafSystem's discrete update needs.
 
@@ -84,7 +115,11 @@ from drake_sa.humans.eye_params import (
     Forced,
     GazeLabel,
     GazeUserParams,
+    expected_free_fixations,
+    fixation_cycle,
     fixation_probabilities,
+    free_goal_probability,
+    normal_trial_goal_share,
 )
 from drake_sa.humans.eye_state import GazeContext, GazeState
 
@@ -94,7 +129,7 @@ def _object_kind(index: int, goal: int) -> int:
 
 
 def _draw_fixation(seed: int, k: int, params: GazeUserParams, num_objects: int, goal: int,
-                   no_goal_trial: bool) -> dict:
+                   no_goal_trial: bool, goal_probability: float) -> dict:
     """Fixation k's target, saccade and fixation durations (stream ``gaze/fixation/<k>``)."""
     rng = random_stream(seed, f"gaze/fixation/{k}")
     u = rng.random(5)  # target, object, table x, table y, arm point: always five
@@ -102,7 +137,8 @@ def _draw_fixation(seed: int, k: int, params: GazeUserParams, num_objects: int, 
     duration = rng.gamma(params.fixation_shape, params.fixation_mean_s / params.fixation_shape)
     offset = tuple(float(x) for x in rng.standard_normal(3))
 
-    cumulative = np.cumsum(fixation_probabilities(params, num_objects, no_goal_trial))
+    cumulative = np.cumsum(fixation_probabilities(params, num_objects, no_goal_trial,
+                                                  goal_probability))
     kind = int(TARGETS[min(int(np.searchsorted(cumulative, u[0], side="right")), 4)])
     index = -1
     if kind == GazeLabel.GOAL:
@@ -114,17 +150,80 @@ def _draw_fixation(seed: int, k: int, params: GazeUserParams, num_objects: int, 
                 saccade=float(saccade), duration=float(duration))
 
 
+def goal_probability_now(params: GazeUserParams, fixations: int, goal_fixations: float,
+                         time_to_glance: float | None, time_to_arrival: float, dt: float
+                         ) -> float:
+    """The goal probability of a free fixation of a normal trial starting now, from what the
+    eyes know now.
+
+    ``fixations`` and ``goal_fixations``: the trial's so far, as :class:`GazeState` counts them;
+    ``time_to_glance``: how long [s] until the initial glance's trigger (0: at once), None if
+    the glance is not to come; ``time_to_arrival``: the hand's estimated time to arrival [s]
+    (inf: unknown); ``dt``: the step, which times the triggers. To come are the forced goal
+    fixations not yet made, the glance and the lead (until the hand has arrived), and the free
+    fixations that fit in the time they leave
+    (:func:`~drake_sa.humans.eye_params.expected_free_fixations`): up to the lead's trigger,
+    ``grasp_lead_s + saccade_max_s + dt/2`` before the arrival on average (it acts at a step
+    boundary, :func:`step_gaze`), less the glance's ``initial_glance_s + saccade_max_s``; with
+    the arrival unknown (the hand has not moved yet), up to the glance. So an unknown arrival
+    counts as no free time after the glance: a share that the fixations so far have pushed above
+    the target cannot come down once the hand is near, while one below it can still be made up.
+    :func:`~drake_sa.humans.eye_params.free_goal_probability` then sets p so that the trial's
+    share is expected to end at ``goal_fixation_share/(1 − no_goal_fixation_trial_rate)``.
+    """
+    free_time = 0.0
+    glance = time_to_glance is not None and params.initial_glance_s > 0
+    lead = params.grasp_lead_s > 0 and time_to_arrival > 0
+    forced = int(glance) + int(lead)
+    if math.isfinite(time_to_arrival):
+        free_time = time_to_arrival
+        if glance:
+            free_time -= params.initial_glance_s + params.saccade_max_s
+        if lead:
+            free_time -= params.grasp_lead_s + params.saccade_max_s + 0.5 * dt
+    elif glance:
+        free_time = time_to_glance
+    cycle_mean, cycle_cv2 = fixation_cycle(params)
+    return free_goal_probability(normal_trial_goal_share(params), fixations, goal_fixations,
+                                 expected_free_fixations(free_time, cycle_mean, cycle_cv2),
+                                 forced)
+
+
+def _time_to_glance(state: GazeState, params: GazeUserParams, start: float,
+                    info: GazeContext | None, dt: float) -> float | None:
+    """From ``start``, how long until the glance's trigger fires (on average half a step
+    after its deadline, :func:`step_gaze`); 0 if the input time is unknown (it fires at once),
+    None if the glance is done."""
+    if state.glance_done:
+        return None
+    if info is None or info.first_input_time is None:
+        return 0.0
+    return max(info.first_input_time - params.initial_glance_s - params.saccade_max_s
+               - 0.5 * dt - start, 0.0)
+
+
 def _start_fixation(state: GazeState, seed: int, params: GazeUserParams, start: float,
+                    info: GazeContext | None = None, seen_at: float = 0.0, dt: float = 0.0,
                     forced: Forced = Forced.FREE, duration: float = 0.0) -> GazeState:
     """The next fixation (k + 1), its saccade starting at ``start``; forced ones on the goal
-    for ``duration`` after they land."""
+    for ``duration`` after they land, free ones on the goal with :func:`goal_probability_now`
+    of what the eyes saw at ``seen_at`` (``info``; None: nothing yet)."""
     k = state.fixation_index + 1
-    draw = _draw_fixation(seed, k, params, state.num_objects, state.goal, state.no_goal_trial)
+    p_goal = 0.0
+    if forced == Forced.FREE and not state.no_goal_trial:
+        tta = (math.inf if info is None else 0.0 if info.arrived
+               else info.time_to_arrival - (start - seen_at))
+        p_goal = goal_probability_now(params, state.fixations_seen,
+                                      state.expected_goal_fixations,
+                                      _time_to_glance(state, params, start, info, dt), tta, dt)
+    draw = _draw_fixation(seed, k, params, state.num_objects, state.goal, state.no_goal_trial,
+                          p_goal)
     if forced != Forced.FREE:
         draw.update(kind=int(GazeLabel.GOAL), index=state.goal, duration=duration)
     saccade_end = start + draw["saccade"]
     return state._replace(
-        fixation_index=k, kind=draw["kind"], index=draw["index"], offset=draw["offset"],
+        fixation_index=k, current_goal_expectation=p_goal if forced == Forced.FREE else 1.0,
+        kind=draw["kind"], index=draw["index"], offset=draw["offset"],
         u=draw["u"], prev_kind=state.kind, prev_index=state.index, prev_offset=state.offset,
         prev_u=state.u, saccade_start=start, saccade_end=saccade_end,
         fixation_end=saccade_end + draw["duration"], forced=int(forced))
@@ -144,8 +243,9 @@ def _force_goal(state: GazeState, seed: int, params: GazeUserParams, t_prev: flo
             state.fixation_end, max(t, state.saccade_end) + duration))
     if state.forced == Forced.FREE and state.saccade_start > t_prev:
         return state._replace(kind=int(GazeLabel.GOAL), index=state.goal, forced=int(forced),
-                              fixation_end=state.saccade_end + duration)
-    return _start_fixation(state, seed, params, t, forced, duration)
+                              fixation_end=state.saccade_end + duration,
+                              current_goal_expectation=1.0)
+    return _start_fixation(state, seed, params, t, forced=forced, duration=duration)
 
 
 def _blink(seed: int, j: int, params: GazeUserParams, after: float) -> tuple[float, float]:
@@ -176,17 +276,22 @@ def initial_gaze_state(seed: int, params: GazeUserParams, num_objects: int, goal
     rng = random_stream(seed, "gaze/trial")
     no_goal_trial = bool(rng.random() < params.no_goal_fixation_trial_rate)
     bias = rng.standard_normal(2) * math.radians(params.tracker_bias_deg) / math.sqrt(2.0)
-    draw = _draw_fixation(seed, 0, params, num_objects, goal, no_goal_trial)
+    glance_done = params.initial_glance_s <= 0 or no_goal_trial
+    p_goal = 0.0 if no_goal_trial else goal_probability_now(
+        params, 0, 0.0, None if glance_done else 0.0, math.inf, 0.0)
+    draw = _draw_fixation(seed, 0, params, num_objects, goal, no_goal_trial, p_goal)
     blink_start, blink_end = _blink(seed, 0, params, t0)
-    return GazeState(
+    return _count_frame(GazeState(
         t=t0, goal=goal, num_objects=num_objects, no_goal_trial=no_goal_trial,
-        bias_x=float(bias[0]), bias_y=float(bias[1]), fixation_index=0, kind=draw["kind"],
+        bias_x=float(bias[0]), bias_y=float(bias[1]), fixation_index=0, fixations_seen=0,
+        expected_goal_fixations=0.0, current_goal_expectation=p_goal, last_label=-1,
+        kind=draw["kind"],
         index=draw["index"], offset=draw["offset"], u=draw["u"], prev_kind=draw["kind"],
         prev_index=draw["index"], prev_offset=draw["offset"], prev_u=draw["u"],
         saccade_start=t0, saccade_end=t0, fixation_end=t0 + draw["duration"],
-        forced=int(Forced.FREE), glance_done=params.initial_glance_s <= 0 or no_goal_trial,
+        forced=int(Forced.FREE), glance_done=glance_done,
         in_saccade=False, blink_index=0, blink_start=blink_start, blink_end=blink_end,
-        blinking=blink_start <= t0 < blink_end)
+        blinking=blink_start <= t0 < blink_end))
 
 
 def step_gaze(state: GazeState, seed: int, params: GazeUserParams, t: float, dt: float,
@@ -221,6 +326,9 @@ def step_gaze(state: GazeState, seed: int, params: GazeUserParams, t: float, dt:
                                                                "prev_kind")):
             if kind in (GazeLabel.GOAL, GazeLabel.OTHER_OBJECT):
                 relabel[name] = _object_kind(index, info.goal)
+        if relabel.get("kind", s.kind) != s.kind:
+            # Now surely on the goal, or surely not (the new label starts a new run when seen).
+            relabel["current_goal_expectation"] = float(relabel["kind"] == GazeLabel.GOAL)
         was_forced = s.forced != Forced.FREE
         s = s._replace(goal=info.goal, forced=int(Forced.FREE),
                        glance_done=s.no_goal_trial or params.initial_glance_s <= 0, **relabel)
@@ -228,14 +336,14 @@ def step_gaze(state: GazeState, seed: int, params: GazeUserParams, t: float, dt:
             s = s._replace(fixation_end=min(s.fixation_end, t_next))
 
     while s.fixation_end <= t_next:
-        s = _start_fixation(s, seed, params, s.fixation_end)
+        s = _start_fixation(s, seed, params, s.fixation_end, info, t, dt)
     while s.blink_end <= t_next:
         start, end = _blink(seed, s.blink_index + 1, params, s.blink_end)
         s = s._replace(blink_index=s.blink_index + 1, blink_start=start, blink_end=end)
 
     if not s.no_goal_trial:
         if s.forced == Forced.LEAD and (info.arrived or tta_next > params.grasp_lead_release_s):
-            s = _start_fixation(s, seed, params, t_next)
+            s = _start_fixation(s, seed, params, t_next, info, t, dt)
         if not s.glance_done and (
                 info.first_input_time is None
                 or t_next + dt + params.saccade_max_s
@@ -246,5 +354,21 @@ def step_gaze(state: GazeState, seed: int, params: GazeUserParams, t: float, dt:
                 and tta_next - dt < params.grasp_lead_s + params.saccade_max_s):
             s = _force_goal(s, seed, params, t, t_next, Forced.LEAD, math.inf)
 
-    return s._replace(t=t_next, in_saccade=t_next < s.saccade_end,
-                      blinking=s.blink_start <= t_next < s.blink_end)
+    return _count_frame(s._replace(t=t_next, in_saccade=t_next < s.saccade_end,
+                                   blinking=s.blink_start <= t_next < s.blink_end))
+
+
+def _count_frame(state: GazeState) -> GazeState:
+    """The state with its frame (the label at ``state.t``) counted as the trial's counter counts
+    it (the module docstring, "How fixations are counted"): a blink frame is skipped; a target
+    label other than the last frame's starts a fixation, whose goal weight
+    (``current_goal_expectation``) joins ``expected_goal_fixations``."""
+    label = state.label()
+    if label == GazeLabel.BLINK:
+        return state
+    if label in TARGETS and label != state.last_label:
+        state = state._replace(
+            fixations_seen=state.fixations_seen + 1,
+            expected_goal_fixations=state.expected_goal_fixations
+            + state.current_goal_expectation)
+    return state._replace(last_label=int(label))

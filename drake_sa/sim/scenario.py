@@ -385,7 +385,6 @@ EYE_RANGES: typing.Dict[str, Range] = {
     "saccade_max_s": Range(0.0, 1.0, "s", "saccades between objects take 30-50 ms"),
     "blink_rate_per_min": Range(0.0, 60.0, "1/min", "about 17/min at rest"),
     "blink_max_s": Range(0.0, 1.0, "s", "blinks last 0.1-0.3 s"),
-    "share_reference_trial_s": Range(0.0, MAX_DURATION, "s", lo_open=True),
     "head_num_sinusoids": Range(0, 10, integer=True),
 }
 

@@ -1,12 +1,14 @@
 """Statistics of the simulated eyes and head, measured from the model's own output.
 
-A trial is 10 s at 30 Hz (the reference trial of ``share_reference_trial_s``): three objects on
-the table, the user's first joystick input at a seed-dependent time in [0.6, 1.5] s, and the hand
-moving at constant speed from then on so that it reaches the goal at exactly T = 10 s, when the
-trial ends. The fixation statistics come from 400 such trials of the fixation process alone
-(``fixation_run``); the tracker statistics from 60 trials with a gaze sample every frame
-(``sample_run``). Every tolerance below is 3.5 standard errors of the statistic, computed as
-stated, plus any stated model approximation.
+A trial is 10 s at 30 Hz unless said: three objects on the table, the user's first joystick
+input at a seed-dependent time in [0.6, 1.5] s, and the hand moving at constant speed from then
+on so that it reaches the goal at exactly T = 10 s, when the trial ends. The fixation statistics
+come from 400 such trials of the fixation process alone (``fixation_run``), and the goal share's
+at other lengths from trials of 5 s and 15 s (``short_run``, ``long_run``); the tracker
+statistics from 60 trials with a gaze sample every frame (``sample_run``). Every tolerance below
+is 3.5 standard errors of the statistic, computed as stated, plus any stated model
+approximation. Fixations are counted as the trial's counter counts them (label runs, blinks
+bridged: :func:`label_runs`).
 """
 
 import dataclasses
@@ -15,13 +17,19 @@ import math
 import numpy as np
 import pytest
 
+from drake_sa.evaluation.metrics import fixation_goal_share
 from drake_sa.humans.eye_params import (
     DEFAULT_PARAMS,
+    MAX_FREE_GOAL_PROBABILITY,
+    TARGETS,
     Forced,
     GazeLabel,
     GazeUserParams,
+    expected_free_fixations,
+    fixation_cycle,
     fixation_probabilities,
     free_goal_probability,
+    normal_trial_goal_share,
 )
 from drake_sa.humans.eye_state import (
     STATE_SIZE,
@@ -30,7 +38,7 @@ from drake_sa.humans.eye_state import (
     hand_speeds,
     time_to_arrival,
 )
-from drake_sa.humans.eyes import initial_gaze_state, step_gaze
+from drake_sa.humans.eyes import goal_probability_now, initial_gaze_state, step_gaze
 from drake_sa.humans.head_motion import base_head_pose, head_motion, head_pose, look_at
 from drake_sa.humans.tracker_noise import (
     GazeTargets,
@@ -45,6 +53,7 @@ P = DEFAULT_PARAMS
 DT = 1.0 / 30.0
 T_ARRIVE = 10.0
 NUM_TRIALS = 400
+NUM_LENGTH_TRIALS = 300  # per length of the goal share's test at 5 s and 15 s
 NUM_SAMPLE_TRIALS = 60
 NUM_DRAWS = 4000  # trial-level draws only (initial states)
 OBJECTS_W = np.array([[0.50, -0.20, 0.05], [0.55, 0.00, 0.05], [0.50, 0.20, 0.05]])
@@ -66,7 +75,8 @@ def run_trial(seed: int, params: GazeUserParams = P, dt: float = DT, duration: f
     goal_W = OBJECTS_W[goal] + np.array([0.0, 0.0, 0.05])
     state = initial_gaze_state(seed, params, len(OBJECTS_W), goal)
     steps = int(round(duration / dt))
-    rec = dict(t=[], kind=[], label=[], conf=[], err=[], noise_err=[], forced=[], index=[])
+    rec = dict(t=[], kind=[], label=[], conf=[], err=[], noise_err=[], forced=[], index=[],
+               seen=[])
     fixations = {}
     for k in range(steps):
         t = k * dt
@@ -84,6 +94,7 @@ def run_trial(seed: int, params: GazeUserParams = P, dt: float = DT, duration: f
         rec["forced"].append(state.forced)
         rec["index"].append(state.fixation_index)
         rec["label"].append(int(state.label()))
+        rec["seen"].append(state.fixations_seen)
         if samples:
             X_WH = head_pose(t, params, seed=seed)
             tg = targets_at(ee)
@@ -101,9 +112,30 @@ def run_trial(seed: int, params: GazeUserParams = P, dt: float = DT, duration: f
     return rec, fixations, state
 
 
+def label_runs(labels: np.ndarray) -> np.ndarray:
+    """The label of each fixation in a trial's frames, as the trial's counter counts them
+    (drake_sa.evaluation.metrics.fixation_goal_share): runs of one target label, blink frames
+    dropped first."""
+    labels = np.asarray(labels).astype(int)
+    labels = labels[labels != GazeLabel.BLINK]
+    starts = np.isin(labels, [int(t) for t in TARGETS]) & np.concatenate(
+        [[True], labels[1:] != labels[:-1]])
+    return labels[starts]
+
+
 @pytest.fixture(scope="module")
 def fixation_run():
     return [run_trial(seed, samples=False) for seed in range(NUM_TRIALS)]
+
+
+@pytest.fixture(scope="module")
+def short_run():
+    return [run_trial(seed, duration=5.0, samples=False) for seed in range(NUM_LENGTH_TRIALS)]
+
+
+@pytest.fixture(scope="module")
+def long_run():
+    return [run_trial(seed, duration=15.0, samples=False) for seed in range(NUM_LENGTH_TRIALS)]
 
 
 @pytest.fixture(scope="module")
@@ -124,17 +156,132 @@ def test_default_shares_and_free_probabilities():
     assert P.shares().sum() == pytest.approx(1.0)
     assert (P.goal_fixation_share, P.no_goal_fixation_trial_rate, P.grasp_lead_s) == (
         0.16, 0.10, 0.6)
+    # A normal trial aims at 0.16 / 0.9, so that with the no-goal trials' 0 the share is 0.16.
+    assert normal_trial_goal_share(P) == pytest.approx(0.16 / 0.9)
     probs = fixation_probabilities(P, 3, no_goal_trial=False)
     assert probs.sum() == pytest.approx(1.0)
-    assert probs[GazeLabel.GOAL] == pytest.approx(free_goal_probability(P))
-    # The forced glance and lead make up part of the 16%: free fixations pick the goal less.
-    assert 0.05 < probs[GazeLabel.GOAL] < 0.16
-    no_goal = fixation_probabilities(P, 3, no_goal_trial=True)
+    assert probs[GazeLabel.GOAL] == pytest.approx(normal_trial_goal_share(P))
+    probs = fixation_probabilities(P, 3, no_goal_trial=False, goal_probability=0.05)
+    assert probs[GazeLabel.GOAL] == 0.05 and probs.sum() == pytest.approx(1.0)
+    # The rest keeps the non-goal shares' ratios: 0.95 · 0.55 / 0.84 on the gripper.
+    assert probs[GazeLabel.END_EFFECTOR] == pytest.approx(0.95 * 0.55 / 0.84)
+    no_goal = fixation_probabilities(P, 3, no_goal_trial=True, goal_probability=0.05)
     assert no_goal[GazeLabel.GOAL] == 0.0
     # The goal share is redistributed in proportion to the others.
     np.testing.assert_allclose(no_goal[1:], P.shares()[1:] / P.shares()[1:].sum())
     one_object = fixation_probabilities(P, 1, no_goal_trial=False)
     assert one_object[GazeLabel.OTHER_OBJECT] == 0.0 and one_object.sum() == pytest.approx(1.0)
+    with pytest.raises(ValueError, match="not in"):
+        fixation_probabilities(P, 3, no_goal_trial=False, goal_probability=1.0)
+
+
+# --------------------------------------------------------------------------------------------
+# The free fixations' goal probability
+# --------------------------------------------------------------------------------------------
+
+def _share_at_end(s, n, g, N, F, p):
+    """f(p) of free_goal_probability's docstring: the expected share at the trial's end."""
+    return (g + p * N + F * (1 - p)) / (n + N + F * (1 - p))
+
+
+def test_free_goal_probability_by_hand():
+    # 10 fixations so far, 1 on the goal; 5 free ones to come (this one included) and the lead.
+    # p = (0.2·(10 + 5 + 1) − 1 − 1) / (5 − 1·0.8) = 1.2 / 4.2 = 2/7: then the expected share
+    # at the end is (1 + 5·2/7 + 5/7) / (10 + 5 + 5/7) = (22/7) / (110/7) = 0.2.
+    assert free_goal_probability(0.2, 10, 1, 5, 1) == pytest.approx(2 / 7)
+    assert _share_at_end(0.2, 10, 1, 5, 1, 2 / 7) == pytest.approx(0.2)
+    # Nothing forced to come and one fixation left: p = 0.2·(n + 1) − g = 0.2·4 − 0.5 = 0.3.
+    assert free_goal_probability(0.2, 3, 0.5, 1, 0) == pytest.approx(0.3)
+    # The glance and the lead still to come alone make 2 of 3 fixations: none free on the goal.
+    assert free_goal_probability(0.2, 0, 0, 1, 2) == 0.0
+    # 20 fixations, none on the goal, 2 free and the lead to come: p = 3.6 / 1.2 = 3, out of
+    # reach; p = 1 comes nearest (share 2/22 against 1/23), clipped below 1.
+    assert free_goal_probability(0.2, 20, 0, 2, 1) == MAX_FREE_GOAL_PROBABILITY < 1.0
+    # Two fixations, none on the goal, the glance and the lead to come, one free: f falls with p
+    # (a goal fixation now is one the glance extends instead of adding one), from 2/5 at p = 0
+    # to 1/3 at p = 1, both above 0.2: the nearer end is p = 1.
+    assert _share_at_end(0.2, 2, 0, 1, 2, 0.0) == pytest.approx(2 / 5)
+    assert _share_at_end(0.2, 2, 0, 1, 2, 1.0) == pytest.approx(1 / 3)
+    assert free_goal_probability(0.2, 2, 0, 1, 2) == MAX_FREE_GOAL_PROBABILITY
+    # An unbounded rest of the trial: the target share itself, whatever came before.
+    assert free_goal_probability(0.2, 7, 5, math.inf, 2) == 0.2
+    with pytest.raises(ValueError, match="need"):
+        free_goal_probability(0.2, 3, 4, 2, 1)
+    with pytest.raises(ValueError, match="need"):
+        free_goal_probability(0.2, 3, 1, 0.5, 1)
+
+
+def test_expected_free_fixations_and_the_cycle_by_hand():
+    # The default cycle: 0.30 s fixation + 0.04 s saccade; variance 0.3²/4 + 0.02²/12.
+    mean, cv2 = fixation_cycle(P)
+    assert mean == pytest.approx(0.34)
+    assert cv2 == pytest.approx((0.0225 + 0.0004 / 12) / 0.34 ** 2)
+    # R/c + (1 + cv²)/2: 3.0 / 0.3 + 1.2 / 2 = 10.6; never fewer than the one now.
+    assert expected_free_fixations(3.0, 0.3, 0.2) == pytest.approx(10.6)
+    assert expected_free_fixations(0.0, 0.3, 0.2) == 1.0
+    assert expected_free_fixations(-2.0, 0.3, 0.2) == 1.0
+    assert expected_free_fixations(math.inf, 0.3, 0.2) == math.inf
+
+
+def test_expected_free_fixations_against_a_renewal_simulation():
+    """The renewal count against 20,000 simulated default cycles per length: within 0.1 of the
+    mean number of fixations starting in [0, R) (the SE of each mean is below 0.01)."""
+    rng = np.random.default_rng(0)
+    mean, cv2 = fixation_cycle(P)
+    cycles = (rng.gamma(P.fixation_shape, P.fixation_mean_s / P.fixation_shape, (20000, 40))
+              + rng.uniform(P.saccade_min_s, P.saccade_max_s, (20000, 40)))
+    starts = np.cumsum(cycles, axis=1) - cycles  # the first starts now
+    for R in (0.2, 0.34, 1.0, 3.0, 10.0):
+        simulated = np.mean(np.sum(starts < R, axis=1))
+        assert expected_free_fixations(R, mean, cv2) == pytest.approx(simulated, abs=0.1), R
+
+
+def test_goal_probability_now_by_hand():
+    dt = 1 / 30
+    # 10 fixations, 1.5 on the goal (free ones counted as their probability), the glance done,
+    # the hand 3 s from the goal. The lead's trigger is 0.6 + 0.05 + dt/2 before the arrival, so
+    # 3 − 0.6 − 0.05 − 1/60 = 2.3333 s are free: N = 2.3333 / 0.34 + (1 + cv²)/2 = 7.4602, and
+    # p = (0.17778·(10 + 7.4602 + 1) − 1.5 − 1) / (7.4602 − 0.82222) = 0.11778.
+    mean, cv2 = fixation_cycle(P)
+    N = (3.0 - 0.6 - 0.05 - dt / 2) / 0.34 + 0.5 * (1 + cv2)
+    assert N == pytest.approx(7.4602, abs=1e-4)
+    s = 0.16 / 0.9
+    assert goal_probability_now(P, 10, 1.5, None, 3.0, dt) == pytest.approx(
+        (s * (10 + N + 1) - 2.5) / (N - (1 - s)))
+    assert goal_probability_now(P, 10, 1.5, None, 3.0, dt) == pytest.approx(0.11778, abs=1e-5)
+    # The glance still to come takes its 0.55 s from the free time and is a forced fixation.
+    N2 = (3.0 - 0.6 - 0.05 - dt / 2 - 0.55) / 0.34 + 0.5 * (1 + cv2)
+    assert goal_probability_now(P, 10, 1.5, 5.0, 3.0, dt) == pytest.approx(
+        free_goal_probability(s, 10, 1.5, N2, 2))
+    # The arrival unknown: the free time is up to the glance (here 0.5 s), else none.
+    assert goal_probability_now(P, 4, 1.0, 0.5, math.inf, dt) == pytest.approx(
+        free_goal_probability(s, 4, 1.0, 0.5 / 0.34 + 0.5 * (1 + cv2), 2))
+    assert goal_probability_now(P, 12, 1.0, None, math.inf, dt) == pytest.approx(
+        free_goal_probability(s, 12, 1.0, 1.0, 1))
+    # Arrived: nothing forced to come.
+    assert goal_probability_now(P, 12, 1.0, None, 0.0, dt) == pytest.approx(
+        free_goal_probability(s, 12, 1.0, 1.0, 0))
+
+
+def test_free_goal_probability_invariants():
+    """Over 5,000 random situations: p in [0, 1); where a p in [0, 1] reaches the target the
+    expected share at the end is the target, else p is the end of [0, 1] nearer to it."""
+    rng = np.random.default_rng(1)
+    for _ in range(5000):
+        s = rng.uniform(0.01, 0.9)
+        n = int(rng.integers(0, 60))
+        g = rng.uniform(0, n)
+        N = 1.0 + rng.exponential(5.0)
+        F = int(rng.integers(0, 3))
+        p = free_goal_probability(s, n, g, N, F)
+        assert 0.0 <= p < 1.0
+        lo, hi = sorted((_share_at_end(s, n, g, N, F, 0.0), _share_at_end(s, n, g, N, F, 1.0)))
+        if lo <= s <= hi:
+            assert _share_at_end(s, n, g, N, F, p) == pytest.approx(s, abs=1e-9)
+        else:
+            assert p in (0.0, MAX_FREE_GOAL_PROBABILITY)
+            end = _share_at_end(s, n, g, N, F, round(p))
+            assert abs(end - s) <= min(abs(lo - s), abs(hi - s)) + 1e-12
 
 
 def test_invalid_params_are_rejected():
@@ -214,18 +361,20 @@ def test_hand_speeds_by_hand():
 # --------------------------------------------------------------------------------------------
 
 def test_share_of_fixations_on_each_target(fixation_run):
-    """Counted over fixations (HARMONIC's 16% counts detected fixations), pooled over trials.
+    """Counted over fixations as the trial's counter counts them (label runs, blinks bridged),
+    pooled over trials.
 
     The standard error is that of a ratio of per-trial sums (delta method, trials independent),
-    which includes the clustering from no-goal trials; the binomial SE of n ≈ 11,400 independent
-    fixations would be ≈ 0.0034 for the goal, the clustered one is ≈ 0.004. The extra 0.005
-    allows for the approximations of :func:`free_goal_probability` (renewal count, redirected
-    saccades): 1,340 normal trials of a longer run gave 0.1764 ± 0.0016 against its 0.1778.
+    which includes the clustering from no-goal trials (≈ 0.004 for the goal; the binomial SE of
+    n ≈ 11,300 independent fixations would be ≈ 0.0034). The extra 0.005 allows for the
+    approximations of :func:`free_goal_probability` (renewal count, the forced fixations' floor
+    in trials with few fixations) and for the consecutive fixations on one kind of target that
+    the counter runs together (the other targets' shares are of the fixations drawn, ~1–2% more
+    than the counter sees).
     """
     counts = np.zeros((NUM_TRIALS, 5))
-    for i, (_, fixations, _) in enumerate(fixation_run):
-        for kind, *_ in fixations.values():
-            counts[i, kind] += 1
+    for i, (rec, _, _) in enumerate(fixation_run):
+        np.add.at(counts[i], label_runs(rec["label"]), 1)
     totals = counts.sum(axis=1)
     shares = counts.sum(axis=0) / totals.sum()
     for kind, expected in zip(GazeLabel.__members__.values(), P.shares()):
@@ -235,6 +384,40 @@ def test_share_of_fixations_on_each_target(fixation_run):
         assert abs(shares[kind] - expected) < 3.5 * se + 0.005, kind.name
     # Every fixation index in a trial was seen (none shorter than a step went unrecorded).
     assert all(len(f) == max(f) + 1 for _, f, _ in fixation_run)
+
+
+def test_the_eyes_count_fixations_as_the_trials_counter_does(fixation_run):
+    """The state's own count (what a free fixation's goal probability is set from) is the
+    counter's, frame by frame; and the counter bridges blinks."""
+    for rec, _, _ in fixation_run[:50]:
+        seen = np.array([label_runs(rec["label"][:i + 1]).size for i in range(rec["t"].size)])
+        np.testing.assert_array_equal(rec["seen"], seen)
+        assert fixation_goal_share(rec["label"], int(GazeLabel.GOAL),
+                                   tuple(int(t) for t in TARGETS),
+                                   (int(GazeLabel.BLINK),)) == pytest.approx(
+            np.mean(label_runs(rec["label"]) == GazeLabel.GOAL))
+
+
+@pytest.mark.parametrize("run", ["short_run", "long_run"])
+def test_goal_share_holds_at_any_trial_length(run, request):
+    """The goal share of normal trials of 5 s and 15 s (300 trials each, the no-goal ones left
+    out: theirs is 0 by construction, and the no-goal rate is tested below) is the target
+    0.16 / 0.9 = 0.178 at both lengths (with the goal probability fixed for a 10 s trial, as it
+    was before, these trials gave 0.232 ± 0.005 and 0.163 ± 0.003).
+
+    Mean over trials of each trial's share (as drake-sa calibrate reports it); SE from the
+    trials' spread (≈ 0.003). The extra 0.006 is the model's approximation: a trial whose
+    forced glance and lead alone exceed the target cannot come down to it (5 s: 0.1822 ± 0.0018
+    over 714 normal trials).
+    """
+    shares = np.array([np.mean(label_runs(rec["label"]) == GazeLabel.GOAL)
+                       for rec, _, state in request.getfixturevalue(run)
+                       if not state.no_goal_trial])
+    target = normal_trial_goal_share(P)
+    se = shares.std(ddof=1) / math.sqrt(shares.size)
+    print(f"{run}: goal share {shares.mean():.4f} over {shares.size} normal trials (target "
+          f"{target:.4f}, SE {se:.4f})")
+    assert abs(shares.mean() - target) < 3.5 * se + 0.006
 
 
 def test_trials_without_a_goal_fixation(fixation_run, initial_states):
@@ -451,7 +634,7 @@ def test_same_seed_same_output_and_different_seed_different():
     a, _, _ = run_trial(7, duration=3.0)
     b, _, _ = run_trial(7, duration=3.0)
     c, _, _ = run_trial(8, duration=3.0)
-    for key in ("kind", "label", "conf", "err"):
+    for key in ("kind", "label", "conf", "err", "seen"):
         np.testing.assert_array_equal(a[key], b[key])
     assert not np.array_equal(a["conf"], c["conf"])
     # A step and a sample are pure: evaluating again gives the same result.
@@ -466,20 +649,25 @@ def test_same_seed_same_output_and_different_seed_different():
 
 
 def test_fixation_timeline_does_not_depend_on_the_step_rate():
+    """The fixations' times do not depend on the step; their targets may (a free one's goal
+    probability is set from the fixations counted in the frames, which depend on the frame
+    rate), and they do not differ much."""
     params = dataclasses.replace(P, initial_glance_s=0.0, grasp_lead_s=0.0)
     _, slow, _ = run_trial(21, params, dt=1 / 30, duration=20.0, samples=False, hand=False)
     _, fast, _ = run_trial(21, params, dt=1 / 240, duration=20.0, samples=False, hand=False)
     common = sorted(set(slow) & set(fast))[:-1]
     assert len(common) > 50
     for k in common:
-        assert slow[k] == fast[k]
+        assert slow[k][3:] == fast[k][3:]
+    assert np.mean([slow[k][0] == fast[k][0] for k in common]) > 0.9
     # With the triggers on, the fixations before the first trigger agree too.
     _, slow, _ = run_trial(22, dt=1 / 30, duration=6.0, samples=False, first_input=3.0)
     _, fast, _ = run_trial(22, dt=1 / 240, duration=6.0, samples=False, first_input=3.0)
-    first_forced = min(k for k, f in fast.items() if f[2] != Forced.FREE)
+    first_forced = min(min(k for k, f in run.items() if f[2] != Forced.FREE)
+                       for run in (slow, fast))
     assert first_forced > 3
     for k in range(first_forced - 1):
-        assert slow[k] == fast[k]
+        assert slow[k][3:] == fast[k][3:]
 
 
 # --------------------------------------------------------------------------------------------
