@@ -312,7 +312,7 @@ COMMANDS: dict[str, Run | Check] = {
     "scripts/study --scenario diagrams/harmonic.yaml --conditions shared,shared_gaze --jobs 2 "
     "--no-progress --out runs/calib_harmonic": Check("80 trials, 5.5 min on shared cores"),
     "drake-sa study --scenario diagrams/harmonic.yaml --conditions shared,shared_gaze --jobs 1 "
-    "--no-progress --out runs/calib_harmonic": Check("80 trials, 5.4 min on one core"),
+    "--no-progress --out runs/calib_harmonic": Check("80 trials, 6.3 min on one core"),
     "scripts/study --scenario diagrams/default.yaml --user-from diagrams/harmonic.yaml "
     "--conditions shared --jobs 2 --no-progress --out runs/band_default": Check(
         "40 trials, 4 min on shared cores"),
