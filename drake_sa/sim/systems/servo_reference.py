@@ -223,7 +223,7 @@ class ServoReference(LeafSystem):
     def _caps(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
         """The speed caps now: the reference's own and the servo's (slower in contact). A change
         within a period changes the velocity the period ramps to, so the reference's velocity
-        steps by at most a period's acceleration."""
+        steps, by at most twice a period's acceleration (from speeding up to braking)."""
         if context.get_discrete_state(self._contact_until).GetAtIndex(0) > context.get_time():
             return self._v_ref_contact, self._v_servo_contact
         return self._v_ref, self._v_servo
