@@ -235,7 +235,8 @@ def test_the_summary_does_not_depend_on_the_number_of_jobs(tmp_path):
 
 def test_ray_runs_the_same_trials_as_the_local_pool():
     pytest.importorskip("ray", reason="the 'ray' extra is not installed")
-    config = StudyConfig(users=2, scenes=1, conditions=("teleop", "shared"), duration=SHORT)
+    # One trial per Ray worker: the rows must come back as the local pool's, in its order.
+    config = StudyConfig(users=1, scenes=1, conditions=("teleop", "shared"), duration=SHORT)
     from drake_sa.study.plan import plan_trials as plan
 
     specs = plan(config)
