@@ -338,6 +338,7 @@ COMMANDS: dict[str, Run | Check] = {
     "--out runs/heading": Check("60 trials, 4 min"),
     "drake-sa study --scenario diagrams/harmonic.yaml --conditions shared --users 4 --scenes 2 "
     "--sweep modal=0": Check("8 trials, under a minute"),
+    "scripts/study --jobs 2 --no-progress --out runs/s120": Check("120 trials, 4.6 min"),
     # --- Speed -----------------------------------------------------------------------------
     "drake-sa bench [--json PATH] [--repeats N]": Check("about 45 s"),
     "drake-sa bench --renderer gl": Check("about 45 s, under an X display (xvfb-run -a)"),
