@@ -82,15 +82,6 @@ def collision_hull(plant: MultibodyPlant, scene_graph: SceneGraph, bodies: list[
     return Hull.concatenate(parts)
 
 
-def hand_hull(plant: MultibodyPlant, scene_graph: SceneGraph, ee_frame_name: str,
-              robot: ModelInstanceIndex) -> Hull:
-    """The collision shapes of the hand (the last link and the fingers), in E, with the fingers
-    where they start (differential IK holds them there)."""
-    frame_E = plant.GetFrameByName(ee_frame_name, robot)
-    return collision_hull(plant, scene_graph, _hand_bodies(plant, frame_E.body()), frame_E,
-                          plant.CreateDefaultContext())
-
-
 def protection_zone(plant: MultibodyPlant, scene_graph: SceneGraph, scenario: Scenario,
                     robot: ModelInstanceIndex) -> ProtectionZone | None:
     """The zone that keeps the arm ``robot.table_clearance`` above the table top (None without
@@ -112,4 +103,5 @@ def protection_zone(plant: MultibodyPlant, scene_graph: SceneGraph, scenario: Sc
         X_WL = body.EvalPoseInWorld(context)
         if lowest_point_height(hull, X_WL.rotation().matrix(), X_WL.translation()) > z_min:
             links[body.name()] = hull
+    # The hand in E, with the fingers where they start (differential IK holds them there).
     return ProtectionZone(collision_hull(plant, scene_graph, hand, frame_E, context), links, z_min)

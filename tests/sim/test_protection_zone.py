@@ -21,7 +21,7 @@ from drake_sa.sim.hull import (
     support,
     support_point,
 )
-from drake_sa.sim.protection_zone import hand_hull, protection_zone, table_top
+from drake_sa.sim.protection_zone import protection_zone, table_top
 from drake_sa.sim.reachability import solve_target_ik
 from drake_sa.sim.scenario import load_scenario
 from drake_sa.sim.station import build_station
@@ -91,8 +91,8 @@ def jaco():
     try:
         scenario = load_scenario()
         station = build_station(scenario)
-        return scenario, station, hand_hull(station.plant, station.scene_graph,
-                                            scenario.robot.ee_frame, station.robot)
+        zone = protection_zone(station.plant, station.scene_graph, scenario, station.robot)
+        return scenario, station, zone.hand
     finally:
         logging.disable(logging.NOTSET)
 

@@ -186,6 +186,7 @@ class ServoReference(LeafSystem):
         slow = 1.0 if contact_speed_fraction is None else float(contact_speed_fraction)
         self._v_ref_contact = np.minimum(self._v_ref, slow * self._v_max)
         self._v_servo_contact = np.where(self._v_ref > 0.0, self._v_ref_contact, self._v_max)
+        self._moved = self._v_ref > 0.0  # the joints whose pushes count as contact
         self._q_commanded = self.DeclareVectorInputPort("q_commanded", self._n)
         self._use_robot_state = self.DeclareAbstractInputPort("use_robot_state",
                                                               AbstractValue.Make(False))
@@ -229,7 +230,7 @@ class ServoReference(LeafSystem):
         return self._v_ref, self._v_servo
 
     def _check_contact(self, context: Context, state: DiscreteValues) -> None:
-        if pushed(self._external_torque.Eval(context), self._kd, self._v_max, self._v_ref > 0.0):
+        if pushed(self._external_torque.Eval(context), self._kd, self._v_max, self._moved):
             state.set_value(self._contact_until, [context.get_time() + CONTACT_HOLD_S])
 
     def _end_velocity(self, context: Context, start: dict, u: np.ndarray) -> np.ndarray:
