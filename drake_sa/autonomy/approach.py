@@ -25,6 +25,11 @@ def best_target(p: np.ndarray, R: np.ndarray, p_WT: np.ndarray, R_WT: np.ndarray
 #: turned [m, rad] (our choice).
 APPROACH_LATERAL_TOLERANCE = 0.015
 APPROACH_ANGLE_TOLERANCE = 0.2
+#: How far past the target along its approach axis the hand may be and still move in [m]: a
+#: hand that overshoots by a reaction time's travel comes straight back rather than retreating
+#: to the pre-grasp: a person whose hand stops 1 cm low at a jar's rim does not lift it the
+#: standoff's 8 cm and come down again. Our choice: the lateral tolerance.
+APPROACH_OVERSHOOT_TOLERANCE = APPROACH_LATERAL_TOLERANCE
 
 
 def approach_aim(p: np.ndarray, R: np.ndarray, p_T: np.ndarray, R_T: np.ndarray,
@@ -35,14 +40,16 @@ def approach_aim(p: np.ndarray, R: np.ndarray, p_T: np.ndarray, R_T: np.ndarray,
 
     The pre-grasp is ``standoff`` back from the target along its approach axis (see
     :func:`drake_sa.autonomy.grasps.pre_grasp_positions`). Heading straight for the grasp from anywhere
-    would sweep the fingers through the object; people line up first. The hand heads for the grasp itself when it is behind the target on the
-    approach axis (within ``lateral_tolerance``) and turned within ``angle_tolerance``.
+    would sweep the fingers through the object; people line up first. The hand heads for the
+    grasp itself when it is on the approach axis (within ``lateral_tolerance``), behind the
+    target or at most :data:`APPROACH_OVERSHOOT_TOLERANCE` past it, and turned within
+    ``angle_tolerance``.
     """
     z_T = R_T[:, 2]
     offset = p - p_T
     along = offset @ z_T
     lateral = np.linalg.norm(offset - along * z_T)
-    lined_up = (along <= 0.0 and lateral <= lateral_tolerance
+    lined_up = (along <= APPROACH_OVERSHOOT_TOLERANCE and lateral <= lateral_tolerance
                 and axis_angle(R_T @ R.T)[1] <= angle_tolerance)
     return p_T if lined_up else pre_grasp_positions(p_T, R_T, standoff)
 

@@ -140,8 +140,12 @@ def digest(a: np.ndarray) -> str:
 #: SHA-256 of the float64 deflections of closed_loop(config, seed 7) and of the LeafSystem's
 #: outputs, recorded with the user of commit 5a0406f, before the heading error and the first move
 #: existed (numpy 1.26's generators; a numpy that changes its streams changes these too).
+#: "default" was recorded again when the final approach began to allow a 1.5 cm overshoot
+#: (drake_sa.autonomy.approach.APPROACH_OVERSHOOT_TOLERANCE): that user overshoots at step 219
+#: and now comes straight back instead of retreating to the pre-grasp; with the tolerance at 0
+#: it gives the old digest, 3b3214146a5e7f73...
 GOLDEN = {
-    "default": "3b3214146a5e7f733747e74015b0442f162d4a778477da275cf9cee1fc1ac943",
+    "default": "19eb94df8f62d0e3ec26b53b5732a93e9b3832c9233388754201b01feb05fe9a",
     "modal": "5f595a9ad2883689f9396e74ae57269f7fd405e23b3842b0eb8b58c899abe9bf",
     "pauses": "1fe1addc00e32a5924a45336869415b049fe68762d19275eb5e66fbfe3ad3f4c",
     "system": "2b0db75cef40b2c43a9c7d66f401ff9cf8fde48311c57ce5df6ed4c19bb0e8cc",

@@ -504,7 +504,9 @@ def test_the_user_lines_up_behind_a_grasp_before_moving_in():
     np.testing.assert_array_equal(approach_aim(behind, R_T, p_T, R_T), p_T)
     turned = RotationMatrix.MakeZRotation(0.3).matrix() @ R_T  # lined up but 0.3 rad off
     np.testing.assert_allclose(approach_aim(behind, turned, p_T, R_T), [-0.08, 0.0, 0.0])
-    past = np.array([0.02, 0.0, 0.0])  # already beyond the target along the approach
+    past = np.array([0.02, 0.0, 0.0])  # 2 cm beyond the target along the approach: back out
     np.testing.assert_allclose(approach_aim(past, R_T, p_T, R_T), [-0.08, 0.0, 0.0])
+    overshot = np.array([0.01, 0.005, 0.0])  # 1 cm beyond (a reaction time's travel): come back
+    np.testing.assert_array_equal(approach_aim(overshot, R_T, p_T, R_T), p_T)
     # A standoff of 0 is the reference's scripted user: straight at the grasp.
     np.testing.assert_array_equal(approach_aim(beside, R_T, p_T, R_T, standoff=0.0), p_T)
