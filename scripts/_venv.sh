@@ -27,7 +27,10 @@ if [ ! -x "$VENV/bin/python" ] || [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; 
   fi
   echo "Installing drake-sa into $VENV (first run only) ..." >&2
   log="$VENV/install.log"
-  if ! { "$VENV/bin/python" -m pip install --upgrade pip &&
+  # pip 21.3 is the first to install a pyproject package editable; Python 3.10.0's is older.
+  # A newer one is left alone: upgrading it costs the first run seconds.
+  pip_new_enough='import pip, sys; sys.exit(tuple(map(int, pip.__version__.split(".")[:2])) < (21, 3))'
+  if ! { { "$VENV/bin/python" -c "$pip_new_enough" || "$VENV/bin/python" -m pip install --upgrade pip; } &&
          "$VENV/bin/python" -m pip install -e "$ROOT[test]"; } >"$log" 2>&1; then
     tail -n 30 "$log" >&2
     echo "Installing drake-sa failed; the full log is $log" >&2

@@ -67,6 +67,17 @@ before correcting. Two optional terms model this, both off with their defaults:
   the hand straight up (+z) at their speed, before heading for the goal, as people raise a
   gripper clear of the table and the objects before aiming. A lift says little about which
   object on the table is the goal.
+
+A stopped hand
+--------------
+A modal user chooses its mode by the cost reduction each mode's push would bring if the hand
+moved as pushed. A hand resting on the object it reaches for does not: the fingers on a phone,
+the hand tilted 5-7 degrees, hold it 4-5 mm above the grasp, and the z-yaw mode's push down
+keeps promising more than the pitch-roll mode's turn that would let it in. A person notices
+the hand not moving and tries something else; so does this user. Once it has pushed for
+:data:`STALL_TIME` in one mode and its cost-to-go to where it heads has stayed level (within
+:data:`STALL_BAND` of where it was), its current mode counts as reducing nothing at the next
+choice, and it switches to the best other mode that reduces the cost (:func:`stalled`).
 """
 
 from __future__ import annotations
@@ -80,7 +91,13 @@ import numpy as np
 
 from drake_sa.autonomy.approach import desired_deflection
 from drake_sa.autonomy.grasps import PRE_GRASP_STANDOFF
-from drake_sa.autonomy.huber import REFERENCE_PARAMS, HuberParams, huber_slope, huber_value
+from drake_sa.autonomy.huber import (
+    REFERENCE_PARAMS,
+    HuberParams,
+    huber_slope,
+    huber_value,
+    huber_value_to_targets,
+)
 from drake_sa.common.rotations import axis_angle, rotation_from_rotvec
 from drake_sa.humans.joystick import clip_norm
 
@@ -105,6 +122,12 @@ INITIAL_MODE = 0
 #: balanced between two modes switches back and forth every few decisions, paying the switch time
 #: each time; with 2 each round of switches shrinks the remaining error about fourfold.
 MODE_SWITCH_ADVANTAGE = 2.0
+#: A modal user who has pushed this long in one mode [s] with its cost-to-go level, within this
+#: fraction of where it was, takes the hand as stopped and leaves the mode (module docstring, "A
+#: stopped hand"). Our choices: a second is a few reaction times, and a hand that moves as pushed
+#: under the proportional law cuts its cost-to-go by more than half in that time.
+STALL_TIME = 1.0
+STALL_BAND = 0.05
 
 #: Proposals per axis group in the importance resampling of the Boltzmann choice (our choice:
 #: the proposals are close to the target distribution, so the weights are nearly even).
@@ -297,6 +320,15 @@ def choose_mode(current: int, reductions: np.ndarray,
     return current
 
 
+def stalled(cost: float, reference_cost: float, band: float = STALL_BAND) -> bool:
+    """Whether the cost-to-go has stayed level: within ``band`` of the reference, up or down.
+
+    A cost that went up by more than that (the hand pushed away, or heading for a new aim) is
+    not a stopped hand either.
+    """
+    return abs(cost - reference_cost) <= band * reference_cost
+
+
 # --------------------------------------------------------------------------------------------
 # Pauses, reaction delay, change of mind
 # --------------------------------------------------------------------------------------------
@@ -390,6 +422,20 @@ def clearing(t: float, clear_time: float) -> bool:
     return t < clear_time
 
 
+def _check_stall(state: UserStepState, p: np.ndarray, R: np.ndarray, p_T: np.ndarray,
+                 R_T: np.ndarray, dt: float, params: HuberParams) -> tuple[UserStepState, bool]:
+    """One pushing decision of a modal user: the state with its push counted, and whether the
+    hand has stalled (a full :data:`STALL_TIME` of pushes, the cost-to-go level over them)."""
+    cost = float(huber_value_to_targets(p, R, p_T[None], R_T[None], params)[0])
+    if not math.isfinite(state.reference_cost):
+        return dataclasses.replace(state, pushed=0.0, reference_cost=cost), False
+    pushed = state.pushed + dt
+    if pushed < STALL_TIME - 1e-9:
+        return dataclasses.replace(state, pushed=pushed), False
+    return (dataclasses.replace(state, pushed=0.0, reference_cost=cost),
+            stalled(cost, state.reference_cost))
+
+
 # --------------------------------------------------------------------------------------------
 # One decision of the noisy user
 # --------------------------------------------------------------------------------------------
@@ -431,12 +477,16 @@ class UserStepState:
     """What a noisy user carries from one decision to the next (besides what it has seen).
 
     ``heading`` is the heading error's angle about :data:`HEADING_AXIS` [rad] (0 without one).
+    ``pushed`` is how long a modal user has pushed in its mode since ``reference_cost``, its
+    cost-to-go then, was taken [s] (inf: not yet taken).
     """
 
     mode: int = NO_MODE
     paused_until: float = -math.inf
     switching_until: float = -math.inf
     heading: float = 0.0
+    pushed: float = 0.0
+    reference_cost: float = math.inf
 
 
 def decide_deflection(state: UserStepState, p: np.ndarray, R: np.ndarray, p_T: np.ndarray,
@@ -449,9 +499,10 @@ def decide_deflection(state: UserStepState, p: np.ndarray, R: np.ndarray, p_T: n
 
     In order: the heading error's step (with a heading error: ``heading_noise``, a standard
     normal, moves it on by dt, paused or not), a pause (zero deflection), an ongoing mode
-    switch (zero), the choice of mode (a switch starts ``mode_switch_time`` of zero input), the
-    Boltzmann choice of direction at the scripted magnitude saturated at ``speed`` (during the
-    first move: straight up at ``speed``, no choice), the heading error's turn of the
+    switch (zero), the choice of mode (a switch starts ``mode_switch_time`` of zero input; a
+    stopped hand's mode counts as reducing nothing), the Boltzmann choice of direction at the
+    scripted magnitude saturated at ``speed`` (during the first move: straight up at ``speed``,
+    no choice), the heading error's turn of the
     translation, Gaussian noise of standard deviation ``noise`` on the axes the user can
     deflect, and saturation again. Returns the deflection and the new state.
 
@@ -482,10 +533,14 @@ def decide_deflection(state: UserStepState, p: np.ndarray, R: np.ndarray, p_T: n
         else:
             reductions = mode_cost_reductions(p, R, desired, user.speed, scaling, p_T, R_T,
                                               params)
+            state, stopped = _check_stall(state, p, R, p_T, R_T, dt, params)
+            if stopped and state.mode != NO_MODE:
+                reductions[state.mode] = 0.0
             mode = choose_mode(state.mode, reductions)
         if mode != state.mode:
             state = dataclasses.replace(state, mode=mode,
-                                        switching_until=t + user.mode_switch_time)
+                                        switching_until=t + user.mode_switch_time,
+                                        pushed=0.0, reference_cost=math.inf)
             if user.mode_switch_time > 0.0:
                 return np.zeros(6), state
         groups = [MODE_AXES[state.mode]]

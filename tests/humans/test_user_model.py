@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.analysis import Simulator
@@ -22,6 +23,7 @@ from drake_sa.humans.joystick_user import (
     FULL_GROUPS,
     MODE_AXES,
     NO_MODE,
+    STALL_TIME,
     NoisyUserParams,
     UserStepState,
     boltzmann_group,
@@ -36,6 +38,7 @@ from drake_sa.humans.joystick_user import (
     saturate,
     scripted_deflection,
     stack_targets,
+    stalled,
 )
 from drake_sa.humans.systems.joystick_input import JoystickInput
 from drake_sa.humans.systems.joystick_user_model import JoystickUserModel
@@ -229,6 +232,60 @@ def test_a_mode_switch_costs_zero_input_for_the_switch_time():
     np.testing.assert_array_equal(u, 0.0)
     u, _ = decide_deflection(state, p, R, p + [0, 0, 0.3], R, 1.3, PERIOD, user, rng, SCALING)
     np.testing.assert_array_equal(u, [0, 0, 0, 0, 0, 1.0])
+
+
+def test_stalled_is_a_level_cost_to_go():
+    assert stalled(1.0, 1.0) and stalled(0.96, 1.0) and stalled(1.04, 1.0)
+    assert not stalled(0.94, 1.0)  # the hand got closer
+    assert not stalled(1.06, 1.0)  # pushed away, or heading for a new aim
+
+
+#: The case that made the rule: fingers resting on a phone, the hand 4.5 mm above its top grasp
+#: and tilted 0.09 rad about a level axis. The z-yaw mode's push down promises more than the
+#: pitch-roll mode's turn (2.9e-4 against 1.8e-4 in the study's trial), so by cost alone the user
+#: stays in z-yaw and pushes into the phone until time runs out.
+P_ON_PHONE = np.array([0.6, 0.0, 0.0445])
+P_GRASP = np.array([0.6, 0.0, 0.04])
+R_GRASP = RotationMatrix.MakeXRotation(math.pi).matrix()
+R_TILTED = RotationMatrix(AngleAxis(0.09, [0.6, 0.8, 0.0])).matrix() @ R_GRASP
+
+
+def _modes_over(seconds: float, user: NoisyUserParams, hand_moves: bool) -> list[tuple[float, int]]:
+    """(time, mode) at each decision from z-yaw on the phone; the hand still, or moving as pushed."""
+    p, R = P_ON_PHONE, R_TILTED
+    state, out = UserStepState(mode=1), []
+    for step in range(round(seconds / PERIOD)):
+        t = step * PERIOD
+        u, state = decide_deflection(state, p, R, P_GRASP, R_GRASP, t, PERIOD, user,
+                                     random_stream(9, f"stall/{step}"), SCALING)
+        if hand_moves:
+            p, R = apply_twist(p, R, u * SCALING, PERIOD)
+        out.append((t, state.mode))
+    return out
+
+
+def test_a_modal_user_whose_hand_is_stopped_tries_another_mode(monkeypatch):
+    user = params_of(ideal_user(modal=True, mode_switch_time=0.25))
+    reductions = mode_cost_reductions(P_ON_PHONE, R_TILTED,
+                                      desired_deflection(P_ON_PHONE, R_TILTED, P_GRASP, R_GRASP,
+                                                         user.linear_gain, user.angular_gain),
+                                      user.speed, SCALING, P_GRASP, R_GRASP)
+    assert reductions[1] > reductions[2] > 0.0  # by cost alone, z-yaw
+    modes = _modes_over(3.0, user, hand_moves=False)
+    # The first decision takes the reference; 40 pushes of 25 ms later the cost is level.
+    assert {m for t, m in modes if t < STALL_TIME - 1e-9} == {1}
+    assert [m for t, m in modes if t >= STALL_TIME - 1e-9][0] == 2
+    # Without the rule the user pushes down in z-yaw for ever.
+    monkeypatch.setattr("drake_sa.humans.joystick_user.STALL_TIME", math.inf)
+    assert {m for _, m in _modes_over(3.0, user, hand_moves=False)} == {1}
+
+
+def test_a_hand_that_moves_as_pushed_never_stalls(monkeypatch):
+    user = params_of(ideal_user(modal=True, mode_switch_time=0.25))
+    with_rule = _modes_over(6.0, user, hand_moves=True)
+    monkeypatch.setattr("drake_sa.humans.joystick_user.STALL_TIME", math.inf)
+    assert with_rule == _modes_over(6.0, user, hand_moves=True)
+    assert {m for _, m in with_rule} == {1, 2}  # it does switch, when the cost says so
 
 
 # --- Pauses, delay, change of mind -----------------------------------------------------------
