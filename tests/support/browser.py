@@ -70,8 +70,13 @@ def find_chromium() -> str | None:
 class Browser:
     """One headless Chromium with one page (tab), ``width`` x ``height`` CSS pixels."""
 
+    #: How long a command or a wait may take [s]. Generous: Chromium rasterises WebGL on the
+    #: CPU here, and on a machine whose cores are busy with other work a 1280 x 800 screenshot
+    #: took over 20 s. A passing test returns as soon as the page answers, whatever this is.
+    DEFAULT_TIMEOUT = 60.0
+
     def __init__(self, width: int = 800, height: int = 600, executable: str | None = None,
-                 timeout: float = 20.0):
+                 timeout: float = DEFAULT_TIMEOUT):
         executable = executable or find_chromium()
         if executable is None:
             raise BrowserError(f"'{EXECUTABLE}' is not on PATH")
