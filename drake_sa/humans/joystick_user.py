@@ -75,9 +75,12 @@ moved as pushed. A hand resting on the object it reaches for does not: the finge
 the hand tilted 5-7 degrees, hold it 4-5 mm above the grasp, and the z-yaw mode's push down
 keeps promising more than the pitch-roll mode's turn that would let it in. A person notices
 the hand not moving and tries something else; so does this user. Once it has pushed for
-:data:`STALL_TIME` in one mode and its cost-to-go to where it heads has stayed level (within
-:data:`STALL_BAND` of where it was), its current mode counts as reducing nothing at the next
-choice, and it switches to the best other mode that reduces the cost (:func:`stalled`).
+:data:`STALL_TIME` in one mode while the hand stayed put (moved less than
+:data:`STALL_DISTANCE`, turned less than :data:`STALL_ANGLE`, and its cost-to-go to where it
+heads level within :data:`STALL_BAND`), its current mode counts as reducing nothing at the next
+choice, and it switches to the best other mode that reduces the cost (:func:`stalled`). A hand
+that moves without getting closer, pulled by assistance toward another goal, is not stopped:
+the user keeps pushing.
 """
 
 from __future__ import annotations
@@ -122,12 +125,17 @@ INITIAL_MODE = 0
 #: balanced between two modes switches back and forth every few decisions, paying the switch time
 #: each time; with 2 each round of switches shrinks the remaining error about fourfold.
 MODE_SWITCH_ADVANTAGE = 2.0
-#: A modal user who has pushed this long in one mode [s] with its cost-to-go level, within this
-#: fraction of where it was, takes the hand as stopped and leaves the mode (module docstring, "A
-#: stopped hand"). Our choices: a second is a few reaction times, and a hand that moves as pushed
-#: under the proportional law cuts its cost-to-go by more than half in that time.
+#: A modal user who has pushed this long in one mode [s] while the hand moved less than
+#: STALL_DISTANCE [m], turned less than STALL_ANGLE [rad] and kept its cost-to-go within
+#: STALL_BAND of where it was takes the hand as stopped and leaves the mode (module docstring, "A
+#: stopped hand"). Our choices: a second is a few reaction times; a hand that moves as pushed
+#: under the proportional law cuts its cost-to-go by more than half in that time; the hand
+#: resting on the phone moved 1-3 mm, the hand that assistance pulled away from the user's goal
+#: 1-3 cm.
 STALL_TIME = 1.0
 STALL_BAND = 0.05
+STALL_DISTANCE = 0.005
+STALL_ANGLE = 0.05
 
 #: Proposals per axis group in the importance resampling of the Boltzmann choice (our choice:
 #: the proposals are close to the target distribution, so the weights are nearly even).
@@ -320,13 +328,14 @@ def choose_mode(current: int, reductions: np.ndarray,
     return current
 
 
-def stalled(cost: float, reference_cost: float, band: float = STALL_BAND) -> bool:
-    """Whether the cost-to-go has stayed level: within ``band`` of the reference, up or down.
-
-    A cost that went up by more than that (the hand pushed away, or heading for a new aim) is
-    not a stopped hand either.
-    """
-    return abs(cost - reference_cost) <= band * reference_cost
+def stalled(cost: float, reference_cost: float, moved: float, turned: float,
+            band: float = STALL_BAND, distance: float = STALL_DISTANCE,
+            angle: float = STALL_ANGLE) -> bool:
+    """Whether the hand has stayed put since the reference: moved less than ``distance`` [m],
+    turned less than ``angle`` [rad], and its cost-to-go within ``band`` of the reference's, up
+    or down (a cost that went up by more, heading for a new aim, is not a stopped hand)."""
+    return (moved < distance and turned < angle
+            and abs(cost - reference_cost) <= band * reference_cost)
 
 
 # --------------------------------------------------------------------------------------------
@@ -425,15 +434,21 @@ def clearing(t: float, clear_time: float) -> bool:
 def _check_stall(state: UserStepState, p: np.ndarray, R: np.ndarray, p_T: np.ndarray,
                  R_T: np.ndarray, dt: float, params: HuberParams) -> tuple[UserStepState, bool]:
     """One pushing decision of a modal user: the state with its push counted, and whether the
-    hand has stalled (a full :data:`STALL_TIME` of pushes, the cost-to-go level over them)."""
+    hand has stalled (a full :data:`STALL_TIME` of pushes, the hand put all along)."""
     cost = float(huber_value_to_targets(p, R, p_T[None], R_T[None], params)[0])
+    pose = tuple(np.concatenate([p, np.ravel(R)]).tolist())
     if not math.isfinite(state.reference_cost):
-        return dataclasses.replace(state, pushed=0.0, reference_cost=cost), False
+        return dataclasses.replace(state, pushed=0.0, reference_cost=cost,
+                                   reference_pose=pose), False
     pushed = state.pushed + dt
     if pushed < STALL_TIME - 1e-9:
         return dataclasses.replace(state, pushed=pushed), False
-    return (dataclasses.replace(state, pushed=0.0, reference_cost=cost),
-            stalled(cost, state.reference_cost))
+    p_ref = np.array(state.reference_pose[:3])
+    R_ref = np.array(state.reference_pose[3:]).reshape(3, 3)
+    moved = float(np.linalg.norm(np.asarray(p) - p_ref))
+    turned = float(axis_angle(np.asarray(R) @ R_ref.T)[1])
+    return (dataclasses.replace(state, pushed=0.0, reference_cost=cost, reference_pose=pose),
+            stalled(cost, state.reference_cost, moved, turned))
 
 
 # --------------------------------------------------------------------------------------------
@@ -477,8 +492,9 @@ class UserStepState:
     """What a noisy user carries from one decision to the next (besides what it has seen).
 
     ``heading`` is the heading error's angle about :data:`HEADING_AXIS` [rad] (0 without one).
-    ``pushed`` is how long a modal user has pushed in its mode since ``reference_cost``, its
-    cost-to-go then, was taken [s] (inf: not yet taken).
+    ``pushed`` is how long a modal user has pushed in its mode since it took the reference: its
+    cost-to-go then, ``reference_cost`` (inf: none taken), and the pose it saw then,
+    ``reference_pose`` (p, then R row by row: 12 numbers).
     """
 
     mode: int = NO_MODE
@@ -487,6 +503,7 @@ class UserStepState:
     heading: float = 0.0
     pushed: float = 0.0
     reference_cost: float = math.inf
+    reference_pose: tuple[float, ...] = (0.0,) * 12
 
 
 def decide_deflection(state: UserStepState, p: np.ndarray, R: np.ndarray, p_T: np.ndarray,
@@ -540,7 +557,7 @@ def decide_deflection(state: UserStepState, p: np.ndarray, R: np.ndarray, p_T: n
         if mode != state.mode:
             state = dataclasses.replace(state, mode=mode,
                                         switching_until=t + user.mode_switch_time,
-                                        pushed=0.0, reference_cost=math.inf)
+                                        pushed=0.0, reference_cost=math.inf)  # a new reference
             if user.mode_switch_time > 0.0:
                 return np.zeros(6), state
         groups = [MODE_AXES[state.mode]]

@@ -234,10 +234,13 @@ def test_a_mode_switch_costs_zero_input_for_the_switch_time():
     np.testing.assert_array_equal(u, [0, 0, 0, 0, 0, 1.0])
 
 
-def test_stalled_is_a_level_cost_to_go():
-    assert stalled(1.0, 1.0) and stalled(0.96, 1.0) and stalled(1.04, 1.0)
-    assert not stalled(0.94, 1.0)  # the hand got closer
-    assert not stalled(1.06, 1.0)  # pushed away, or heading for a new aim
+def test_stalled_is_a_hand_that_stayed_put():
+    assert stalled(1.0, 1.0, 0.0, 0.0) and stalled(0.96, 1.0, 0.004, 0.04)
+    assert stalled(1.04, 1.0, 0.0, 0.0)
+    assert not stalled(0.94, 1.0, 0.0, 0.0)  # the hand got closer
+    assert not stalled(1.06, 1.0, 0.0, 0.0)  # pushed away, or heading for a new aim
+    assert not stalled(1.0, 1.0, 0.006, 0.0)  # moved, if no closer: pulled by assistance
+    assert not stalled(1.0, 1.0, 0.0, 0.06)  # turned
 
 
 #: The case that made the rule: fingers resting on a phone, the hand 4.5 mm above its top grasp

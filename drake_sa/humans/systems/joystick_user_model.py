@@ -149,8 +149,9 @@ class JoystickUserModel(LeafSystem):
         self._mode = self.DeclareDiscreteState([float(INITIAL_MODE if user.modal else NO_MODE)])
         # [paused_until, switching_until, decisions made so far]
         self._timers = self.DeclareDiscreteState([-math.inf, -math.inf, 0.0])
-        # [time pushed in the mode since the reference, the cost-to-go then] (a stopped hand)
-        self._progress = self.DeclareDiscreteState([0.0, math.inf])
+        # [time pushed in the mode since the reference, the cost-to-go then, the pose then (p,
+        # then R row by row)]: a stopped hand
+        self._progress = self.DeclareDiscreteState([0.0, math.inf] + [0.0] * 12)
         # The heading error's angle [rad], from its stationary distribution.
         heading0 = 0.0
         if user.has_heading_error:
@@ -216,9 +217,9 @@ class JoystickUserModel(LeafSystem):
         paused_until, switching_until, step = context.get_discrete_state(self._timers).value()
         mode = int(context.get_discrete_state(self._mode).value()[0])
         heading = float(context.get_discrete_state(self._heading).value()[0])
-        pushed, reference_cost = context.get_discrete_state(self._progress).value()
-        before = UserStepState(mode, paused_until, switching_until, heading, pushed,
-                               reference_cost)
+        progress = context.get_discrete_state(self._progress).value()
+        before = UserStepState(mode, paused_until, switching_until, heading, progress[0],
+                               progress[1], tuple(progress[2:]))
         rng = random_stream(self._seed, f"joystick_user/{int(step)}")
         heading_noise = None
         if self._user.has_heading_error:
@@ -233,4 +234,5 @@ class JoystickUserModel(LeafSystem):
         state.set_value(self._mode, [float(after.mode)])
         state.set_value(self._timers, [after.paused_until, after.switching_until, step + 1.0])
         state.set_value(self._heading, [after.heading])
-        state.set_value(self._progress, [after.pushed, after.reference_cost])
+        state.set_value(self._progress,
+                        [after.pushed, after.reference_cost, *after.reference_pose])
