@@ -307,37 +307,31 @@ COMMANDS: dict[str, Run | Check] = {
         "checked against it", names_only=True),
     "drake-sa study [options]": Check("as scripts/study [options]", names_only=True),
     # --- Results: each study takes minutes -------------------------------------------------
-    "scripts/study --scenario diagrams/harmonic.yaml --conditions shared,shared_gaze": Check(
-        "80 trials, 12 min on shared cores"),
     "scripts/study --scenario diagrams/harmonic.yaml --conditions shared,shared_gaze --jobs 2 "
-    "--no-progress --out runs/calib_harmonic": Check("80 trials, 5.5 min on shared cores"),
-    "drake-sa study --scenario diagrams/harmonic.yaml --conditions shared,shared_gaze --jobs 1 "
-    "--no-progress --out runs/calib_harmonic": Check("80 trials, 6.3 min on one core"),
+    "--no-progress --out runs/calib_harmonic": Check("80 trials, 5.2 min"),
     "scripts/study --scenario diagrams/default.yaml --user-from diagrams/harmonic.yaml "
     "--conditions shared --jobs 2 --no-progress --out runs/band_default": Check(
-        "40 trials, 4 min on shared cores"),
+        "40 trials, 3.6 min"),
     "scripts/study --scenario diagrams/dense.yaml --user-from diagrams/harmonic.yaml "
     "--conditions shared --jobs 2 --no-progress --out runs/band_dense": Check(
-        "40 trials, 6 min on shared cores"),
+        "40 trials, 2.8 min"),
     "scripts/study --scenario diagrams/harmonic.yaml --conditions "
     "teleop,shared,shared_gaze,gaze_only,blend --users 5 --scenes 2 --seed 0 --sweep modal=0,1 "
-    "--jobs 2 --no-progress --out runs/harmonic": Check("100 trials, 19 min on shared cores"),
+    "--jobs 2 --no-progress --out runs/harmonic": Check("100 trials, 5.6 min"),
     "scripts/study --scenario diagrams/default.yaml --user-from diagrams/harmonic.yaml "
     "--conditions teleop,shared,shared_gaze,gaze_only,blend --users 5 --scenes 2 --seed 0 "
     "--sweep modal=0,1 --jobs 2 --no-progress --out runs/default": Check(
-        "100 trials, 9 min on shared cores"),
+        "100 trials, 5.4 min"),
     "scripts/study --scenario diagrams/dense.yaml --user-from diagrams/harmonic.yaml "
     "--conditions teleop,shared,shared_gaze,gaze_only,blend --users 5 --scenes 2 --seed 0 "
     "--sweep modal=0,1 --jobs 2 --no-progress --out runs/dense": Check(
-        "100 trials, 19 min on shared cores"),
+        "100 trials, 7.1 min"),
     "scripts/study --scenario diagrams/harmonic.yaml --conditions shared,shared_gaze --users 5 "
     "--scenes 2 --seed 0 --sweep goal_fixation_share=0.05,0.15,0.3,0.5 --jobs 2 --no-progress "
-    "--out runs/fixation": Check("50 trials, 3 min"),
+    "--out runs/fixation": Check("50 trials, 2 min"),
     "scripts/study --scenario diagrams/harmonic.yaml --conditions shared,shared_gaze --users 5 "
     "--scenes 2 --seed 0 --sweep heading_sigma=0,0.6,0.9 --jobs 2 --no-progress "
-    "--out runs/heading": Check("60 trials, 4 min"),
-    "drake-sa study --scenario diagrams/harmonic.yaml --conditions shared --users 4 --scenes 2 "
-    "--sweep modal=0": Check("8 trials, under a minute"),
+    "--out runs/heading": Check("60 trials, 2 min"),
     "scripts/study --jobs 2 --no-progress --out runs/s120": Check("120 trials, 4.6 min"),
     # --- Speed -----------------------------------------------------------------------------
     "drake-sa bench [--json PATH] [--repeats N]": Check("about 45 s"),
