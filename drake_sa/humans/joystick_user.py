@@ -519,9 +519,9 @@ def decide_deflection(state: UserStepState, p: np.ndarray, R: np.ndarray, p_T: n
     switch (zero), the choice of mode (a switch starts ``mode_switch_time`` of zero input; a
     stopped hand's mode counts as reducing nothing), the Boltzmann choice of direction at the
     scripted magnitude saturated at ``speed`` (during the first move: straight up at ``speed``,
-    no choice), the heading error's turn of the
-    translation, Gaussian noise of standard deviation ``noise`` on the axes the user can
-    deflect, and saturation again. Returns the deflection and the new state.
+    no choice), the heading error's turn of the translation, Gaussian noise of standard
+    deviation ``noise`` on the axes the user can deflect, and saturation again. Returns the
+    deflection and the new state.
 
     Without a heading error and a first move (their defaults) nothing of theirs is computed and
     ``rng`` makes the same draws as before they existed, so the deflections are the same numbers.
