@@ -24,7 +24,7 @@ TIME_LIMIT = 15.0
 #: These tests compare who commands the arm, so the arm does not slow down in contact here: the
 #: pitcher's open fingers slide along its side over the last 0.4 s of every reach, and at half
 #: speed there (the shipped robot.contact_speed_fraction) the oracle, which gets there soonest,
-#: loses 0.25 s and shared 0.13 s (3.81 s against 3.77 s: level).
+#: loses 0.27 s and shared 0.16 s (3.83 s against 3.80 s: level; measured at 07c88b4).
 CONTACT_SPEED_FRACTION = None
 
 
