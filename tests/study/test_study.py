@@ -224,8 +224,9 @@ def test_a_small_study_writes_every_file_with_one_row_per_trial(small_study):
 
 
 def test_the_summary_does_not_depend_on_the_number_of_jobs(tmp_path):
-    # Four trials on two workers come back in the order the workers finish them.
-    config = StudyConfig(users=2, scenes=1, conditions=("teleop", "shared_gaze"),
+    # Two trials on two workers, one each: the slower one (the eyes' camera and likelihood)
+    # is planned first, so the faster one comes back first, out of the plan's order.
+    config = StudyConfig(users=1, scenes=1, conditions=("shared_gaze", "teleop"),
                          duration=SHORT)
     run_study(config, tmp_path / "one", jobs=1, progress=False)
     run_study(config, tmp_path / "two", jobs=2, progress=False)
