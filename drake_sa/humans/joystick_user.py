@@ -435,14 +435,15 @@ def _check_stall(state: UserStepState, p: np.ndarray, R: np.ndarray, p_T: np.nda
                  R_T: np.ndarray, dt: float, params: HuberParams) -> tuple[UserStepState, bool]:
     """One pushing decision of a modal user: the state with its push counted, and whether the
     hand has stalled (a full :data:`STALL_TIME` of pushes, the hand put all along)."""
+    pushed = state.pushed + dt
+    if math.isfinite(state.reference_cost) and pushed < STALL_TIME - 1e-9:
+        return dataclasses.replace(state, pushed=pushed), False
+    # A reference is taken (or the window ends) only once a second: the cost and pose then.
     cost = float(huber_value_to_targets(p, R, p_T[None], R_T[None], params)[0])
     pose = tuple(np.concatenate([p, np.ravel(R)]).tolist())
     if not math.isfinite(state.reference_cost):
         return dataclasses.replace(state, pushed=0.0, reference_cost=cost,
                                    reference_pose=pose), False
-    pushed = state.pushed + dt
-    if pushed < STALL_TIME - 1e-9:
-        return dataclasses.replace(state, pushed=pushed), False
     p_ref = np.array(state.reference_pose[:3])
     R_ref = np.array(state.reference_pose[3:]).reshape(3, 3)
     moved = float(np.linalg.norm(np.asarray(p) - p_ref))
