@@ -14,6 +14,7 @@ longer than that, a failure in the loader about 1-2 s.
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import subprocess
 import sys
 import time
@@ -25,6 +26,8 @@ from drake_sa.cli import main
 from drake_sa.errors import ScenarioError
 from drake_sa.sim.scenario import DEFAULT_SCENARIO, load_scenario
 from tests.support import REPO
+
+HAS_RAY = importlib.util.find_spec("ray") is not None
 
 DEFAULT_TEXT = DEFAULT_SCENARIO.read_text()
 #: A case that takes longer did more than check its input (the default trial, 30 simulated s,
@@ -143,9 +146,11 @@ CLI_CASES = [
         "--episode-out needs a gaze condition (shared_gaze, gaze_only), not teleop"),
     Cli("--ray-address without Ray", ("study", "--ray-address", "127.0.0.1:1"),
         "--ray-address needs --backend ray"),
+    # Ray is an extra of its own: without it, --backend ray says how to get it.
     Cli("an unreachable Ray cluster", ("study", "--backend", "ray", "--ray-address",
                                        "127.0.0.1:1"),
-        "--ray-address 127.0.0.1:1: cannot connect to 127.0.0.1:1 within 5 s"),
+        "--ray-address 127.0.0.1:1: cannot connect to 127.0.0.1:1 within 5 s" if HAS_RAY else
+        "--backend ray needs Ray: pip install 'drake-sa[ray]'"),
     # The scenario file itself.
     Cli("--scenario at a folder", ("simulate", "--scenario", "{dir}"),
         "{dir}: cannot read the scenario file (Is a directory)"),
