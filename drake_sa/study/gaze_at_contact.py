@@ -32,7 +32,7 @@ from drake_sa.evaluation.contact_gaze import (
     top_face_corners,
 )
 from drake_sa.trackers.episodes import Episode, read_episode
-from drake_sa.trackers.gaipat import load_dataset
+from drake_sa.trackers.gaipat import HEAD_MOUNTED, load_dataset
 
 _log = logging.getLogger(__name__)
 
@@ -75,7 +75,8 @@ def read_gaipat(folder: Path) -> list[Episode]:
     folder of episode folders that ``drake-sa import gaipat`` wrote."""
     folder = Path(folder)
     if (folder / "participants").is_dir():
-        return load_dataset(folder)
+        # The simulated eyes are head-mounted glasses: they are set from the glasses' people.
+        return load_dataset(folder, setup=HEAD_MOUNTED)
     episodes = [read_episode(p) for p in sorted(folder.iterdir())
                 if p.is_dir() and (p / "events.csv").is_file()]
     if not episodes:

@@ -63,6 +63,10 @@ STOCK_LEFT_MAX_X_CM = 19.0       #: the stock areas: centre x below this ...
 STOCK_RIGHT_MIN_X_CM = 57.0      #: ... or above this (at level 0)
 EVENT_KINDS = ("start", "grasp", "release", "end")
 LICENCE = "GAIPAT dataset, GNU LGPL 2.1"
+#: setup/participants.csv's configurations: Pupil Core glasses, or remote trackers at the table
+#: (whose files follow other conventions; this reader knows the glasses').
+HEAD_MOUNTED = "head_mounted"
+SETUPS = (HEAD_MOUNTED, "remote")
 
 
 def combine_confidence(right: np.ndarray, left: np.ndarray,
@@ -314,8 +318,32 @@ def recording_folders(root: Path | str, participants: Sequence[str] | None = Non
     return folders
 
 
-def load_dataset(root: Path | str, participants: Sequence[str] | None = None) -> list[Episode]:
-    """Every recording of a GAIPAT folder (or of the given participants), as episodes."""
+def participant_setups(root: Path | str) -> dict[str, str]:
+    """participant id → eye-tracker configuration (``head_mounted`` or ``remote``), from the
+    dataset's ``setup/participants.csv``."""
+    path = Path(root) / "setup" / "participants.csv"
+    if not path.is_file():
+        raise DataFileError(path, None, None, "missing: the dataset's setup/ names each "
+                            "participant's eye-tracker configuration")
+    table = read_csv_table(path)
+    ids, setups = table.texts("id"), table.texts("setup")
+    for k, setup in enumerate(setups):
+        if setup not in SETUPS:
+            raise DataFileError(path, int(table.lines[k]), "setup",
+                                f"must be one of {', '.join(SETUPS)}, got {setup!r}")
+    return dict(zip(ids, setups))
+
+
+def load_dataset(root: Path | str, participants: Sequence[str] | None = None,
+                 setup: str | None = None) -> list[Episode]:
+    """Every recording of a GAIPAT folder (or of the given participants), as episodes; with
+    ``setup``, only the participants of that eye-tracker configuration (``SETUPS``)."""
     root = Path(root)
     names = block_names(root / "setup" / "blocks.csv")
-    return [load_recording(f, names) for f in recording_folders(root, participants)]
+    folders = recording_folders(root, participants)
+    if setup is not None:
+        if setup not in SETUPS:
+            raise ValueError(f"setup must be one of {', '.join(SETUPS)}, got {setup!r}")
+        setups = participant_setups(root)
+        folders = [f for f in folders if setups.get(f.parent.parent.name) == setup]
+    return [load_recording(f, names) for f in folders]

@@ -14,11 +14,13 @@ from drake_sa.cli import main
 from drake_sa.errors import DataFileError
 from drake_sa.trackers.episodes import read_episode, write_episode
 from drake_sa.trackers.gaipat import (
+    HEAD_MOUNTED,
     combine_confidence,
     is_rectangle,
     load_dataset,
     load_recording,
     match_confidence,
+    participant_setups,
 )
 from tests.support import SHARED_DATA
 
@@ -230,7 +232,11 @@ def test_import_command_writes_the_chosen_participants(tmp_path, capsys):
 
 @pytest.mark.skipif(not GAIPAT.is_dir(), reason=f"the GAIPAT dataset is not at {GAIPAT}")
 def test_the_real_dataset():
-    episodes = load_dataset(GAIPAT)
+    setups = participant_setups(GAIPAT)  # the whole study's, not only the ones here
+    here = {f.name for f in (GAIPAT / "participants").iterdir()}
+    assert sorted(p for p in here if setups[p] == "remote") == [
+        "10383544", "48302448", "71095083", "87891249"]
+    episodes = load_dataset(GAIPAT, setup=HEAD_MOUNTED)
     assert len(episodes) == 125
     assert len({ep.participant for ep in episodes}) == 21
     assert sum(ep.num_events for ep in episodes) == 1087
@@ -259,3 +265,24 @@ def test_a_byte_order_mark_in_a_recording_changes_nothing(recording, tmp_path):
     np.testing.assert_array_equal(bom.gaze_xy, plain.gaze_xy)
     np.testing.assert_array_equal(bom.gaze_confidence, plain.gaze_confidence)
     assert bom.event_candidates == plain.event_candidates
+
+
+def test_only_the_asked_configuration_is_read(tmp_path):
+    for person in ("P1", "P2"):
+        write_recording(tmp_path / "participants" / person / "car" / "table")
+    (tmp_path / "setup").mkdir()
+    listing = tmp_path / "setup" / "participants.csv"
+    listing.write_text("id,setup\nP1,head_mounted\nP2,remote\n")
+    assert participant_setups(tmp_path) == {"P1": "head_mounted", "P2": "remote"}
+    assert [ep.participant for ep in load_dataset(tmp_path, setup=HEAD_MOUNTED)] == ["P1"]
+    assert [ep.participant for ep in load_dataset(tmp_path, setup="remote")] == ["P2"]
+    assert len(load_dataset(tmp_path)) == 2
+    with pytest.raises(ValueError, match="setup must be one of head_mounted, remote, got 'glasses'"):
+        load_dataset(tmp_path, setup="glasses")
+    listing.write_text("id,setup\nP1,head_mounted\nP2,desk\n")
+    with pytest.raises(DataFileError, match=r"participants.csv:3: column 'setup': must be one of "
+                       r"head_mounted, remote, got 'desk'"):
+        participant_setups(tmp_path)
+    listing.unlink()
+    with pytest.raises(DataFileError, match="participants.csv: missing"):
+        load_dataset(tmp_path, setup=HEAD_MOUNTED)
