@@ -49,17 +49,21 @@ def test_a_wheel_install_runs_a_trial(wheel, tmp_path):
     # A scratch venv with the wheel alone; its dependencies (Drake, numpy, OpenCV) come from this
     # interpreter's site-packages by a .pth line, which does not run the editable install's hooks.
     venv = tmp_path / "venv"
-    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=300)
     python = venv / "bin" / "python"
     purelib = subprocess.run([str(python), "-c", "import sysconfig; "
                               "print(sysconfig.get_paths()['purelib'])"],
                              capture_output=True, text=True, check=True).stdout.strip()
     Path(purelib, "deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
-    install = subprocess.run([sys.executable, "-m", "pip", "--python", str(python), "install",
-                              "--no-deps", "-q", str(wheel)], capture_output=True, text=True)
-    assert install.returncode == 0, install.stderr
+    # The scratch venv's own pip, as a user installs a wheel (this pip's --python re-runs it
+    # under the scratch interpreter, and once under load left no console script).
+    install = subprocess.run([str(python), "-m", "pip", "install", "--no-deps", "--no-index",
+                              "-q", str(wheel)], capture_output=True, text=True, timeout=300)
+    assert install.returncode == 0, install.stdout + install.stderr
+    script = venv / "bin" / "drake-sa"
+    assert script.is_file(), f"pip installed no {script}: {install.stdout}{install.stderr}"
     out = tmp_path / "run"
-    run = subprocess.run([str(venv / "bin" / "drake-sa"), "simulate", "--duration", "2",
+    run = subprocess.run([str(script), "simulate", "--duration", "2",
                           "--no-meshcat", "--condition", "shared", "--out", str(out)],
                          capture_output=True, text=True, cwd=tmp_path, timeout=300)
     assert run.returncode == 0, run.stderr

@@ -5,7 +5,6 @@ default, leaving today's user exactly as it was."""
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import math
 
 import numpy as np
@@ -133,41 +132,75 @@ def closed_loop(config: UserConfig, seed: int, steps: int = 400) -> np.ndarray:
     return np.array(rows)
 
 
-def digest(a: np.ndarray) -> str:
-    return hashlib.sha256(np.ascontiguousarray(a, dtype=float).tobytes()).hexdigest()
+def fingerprint(a: np.ndarray) -> np.ndarray:
+    """A few numbers that any change of the user's decisions moves: per column, the sum and
+    the sum of magnitudes over the run, and the rows at a quarter, half and three quarters."""
+    a = np.asarray(a, dtype=float)
+    n = len(a)
+    return np.concatenate([a.sum(axis=0), np.abs(a).sum(axis=0), a[n // 4], a[n // 2],
+                           a[3 * n // 4]])
 
 
-#: SHA-256 of the float64 deflections of closed_loop(config, seed 7) and of the LeafSystem's
-#: outputs, recorded with the user of commit 5a0406f, before the heading error and the first move
-#: existed (numpy 1.26's generators; a numpy that changes its streams changes these too).
-#: "default" was recorded again when the final approach began to allow a 1.5 cm overshoot
-#: (drake_sa.autonomy.approach.APPROACH_OVERSHOOT_TOLERANCE): that user overshoots at step 219
-#: and now comes straight back instead of retreating to the pre-grasp; with the tolerance at 0
-#: it gives the old digest, 3b3214146a5e7f73...
-GOLDEN = {
-    "default": "19eb94df8f62d0e3ec26b53b5732a93e9b3832c9233388754201b01feb05fe9a",
-    "modal": "5f595a9ad2883689f9396e74ae57269f7fd405e23b3842b0eb8b58c899abe9bf",
-    "pauses": "1fe1addc00e32a5924a45336869415b049fe68762d19275eb5e66fbfe3ad3f4c",
-    "system": "2b0db75cef40b2c43a9c7d66f401ff9cf8fde48311c57ce5df6ed4c19bb0e8cc",
+#: The deflections' fingerprints with the heading error and the first move off, closed_loop(
+#: config, seed 7) per user and the LeafSystem's outputs (recorded with the lock's numpy, whose
+#: random streams they depend on). One changed decision of the 400 moves a sum by ~0.1 and a row
+#: by up to 1; a relative error of 1e-15 injected into every step of the kinematic hand (what
+#: another CPU or BLAS does to the last bits) moves them by at most 4e-12: hence 1e-6.
+GOLDEN: dict[str, list[float]] = {
+    "default": [
+        -39.9079625152, -0.0616102268556, 0.255461025543, 59.9633987435, -19.8318450149,
+        -50.010328186, 51.7533276707, 23.9564940633, 24.0782529929, 71.1984494457, 42.9687647775,
+        84.8591163451, -0.081118076222, -0.0555631650903, -0.0359618927418, 0.373815642039,
+        -0.127422659564, -0.0557729348413, -0.103212522415, 0.080818252418, 0.0240224590728,
+        0.0115825153135, 0.0741716605303, 0.0309273334875, 0.0069629434698, 0.0450761704909,
+        -0.0510748294677, 0.0534089852997, 0.0602287604044, -0.030885165839
+    ],
+    "modal": [
+        -20.1252048648, -0.563739520883, 1.86915166909, 58.7888121888, -19.3123835573,
+        -53.0494913988, 20.1252048648, 5.8731326311, 22.9909964813, 58.9473822847, 23.3631227206,
+        77.0639659326, 0, 0, 0, 0, 0, 0, 0, 0, 0.0152661219468, 0, 0, -0.240946894955, 0, 0, 0, 0,
+        0, 0
+    ],
+    "pauses": [
+        -40.0002087823, -0.638967082527, 1.74069388573, 60.092678555, -19.6548991412,
+        -51.1367188091, 65.0483416651, 54.9899238153, 49.022718698, 83.9819992448, 72.5732398543,
+        92.9350873895, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0.0095452939287, 0.202968109417,
+        -0.229423006751, 0.434475119929, 0.425714595089, 0.0512408663903
+    ],
+    "system": [
+        0.977579346806, -0.179011332998, -19.1205609324, 16.9949375594, 1.07386168607,
+        -15.8176315042, 0, -40, 5.32812581574, 3.92449702641, 19.1205609324, 16.9949375594,
+        6.62066681033, 15.8176315042, 0, 40, -0.227409903345, 0.0881397920016, -0.804971398629,
+        0.53525317445, -0.482586969187, -0.693263194185, 0, -1, 0.323054932495, -0.186880935147,
+        -0.733431432867, 0.926184783148, -0.132914062349, -0.203018184186, 0, -1, 0, 0, 0, 0, 0, 0,
+        0, -1
+    ],
 }
 GOLDEN_USERS = {"default": UserConfig(), "modal": UserConfig(modal=True),
                 "pauses": UserConfig(pause_rate=2.0, rationality=3.0, noise=0.2)}
+GOLDEN_TOLERANCE = 1e-6
 
 
 @pytest.mark.parametrize("name", sorted(GOLDEN_USERS))
-def test_zero_amplitude_gives_todays_deflections_exactly(name):
+def test_zero_amplitude_gives_todays_deflections(name):
     config = GOLDEN_USERS[name]
     assert (config.heading_sigma, config.clear_time) == (0.0, 0.0)  # off by default
-    assert digest(closed_loop(config, 7)) == GOLDEN[name]
+    first = closed_loop(config, 7)
+    # Deterministic: the same seed, run again in this process, gives the same numbers.
+    np.testing.assert_array_equal(closed_loop(config, 7), first)
+    np.testing.assert_allclose(fingerprint(first), GOLDEN[name], rtol=0, atol=GOLDEN_TOLERANCE)
     # Off whatever the time constant, and the heading noise passed in is not used.
-    assert digest(closed_loop(dataclasses.replace(config, heading_tau=7.0), 7)) == GOLDEN[name]
+    np.testing.assert_array_equal(closed_loop(dataclasses.replace(config, heading_tau=7.0), 7),
+                                  first)
 
 
-def test_zero_amplitude_system_gives_todays_outputs_exactly():
+def test_zero_amplitude_system_gives_todays_outputs():
     times = np.arange(1, 41) * DT + 0.01
-    out = outputs_over(user_system(UserConfig(kind="noisy", pause_rate=2.0), seed=3), X_START,
-                       times)
-    assert digest(out) == GOLDEN["system"]
+    config = UserConfig(kind="noisy", pause_rate=2.0)
+    out = outputs_over(user_system(config, seed=3), X_START, times)
+    np.testing.assert_array_equal(outputs_over(user_system(config, seed=3), X_START, times), out)
+    np.testing.assert_allclose(fingerprint(out), GOLDEN["system"], rtol=0,
+                               atol=GOLDEN_TOLERANCE)
 
 
 def test_without_a_heading_error_the_state_keeps_zero_heading():

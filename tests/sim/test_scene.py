@@ -214,9 +214,8 @@ def test_an_object_knocked_off_the_table_comes_to_rest_on_the_floor(station):
     # Past the table's far edge (x = 0.95), tumbling as a flung object does.
     plant.SetFreeBodyPose(plant_context, phone, RigidTransform(RollPitchYaw(0.3, 0.2, 0.0),
                                                                [1.2, 0.0, 0.1]))
-    plant.SetFreeBodySpatialVelocity(phone, SpatialVelocity(np.array([0.0, 5.0, 30.0]),
-                                                            np.array([1.0, 0.0, 0.0])),
-                                     plant_context)
+    plant.SetFreeBodySpatialVelocity(plant_context, phone, SpatialVelocity(
+        np.array([0.0, 5.0, 30.0]), np.array([1.0, 0.0, 0.0])))
     simulator.AdvanceTo(2.0)
     X_WB = plant.EvalBodyPoseInWorld(plant_context, phone)
     V_WB = plant.EvalBodySpatialVelocityInWorld(plant_context, phone)
