@@ -290,6 +290,7 @@ COMMANDS: dict[str, Run | Check] = {
         "alone): over 30 s"),
     "scripts/study": Check("120 trials, 5.3 min"),
     ".venv/bin/drake-sa bench": Check("about 45 s"),
+    ".venv/bin/uv lock": Check("rewrites uv.lock; .ci/run checks it with uv lock --check"),
     # --- Command line ----------------------------------------------------------------------
     "scripts/simulate [options]": Check(
         "names the subcommand; its help equals drake-sa simulate's (test_scripts_are_the_"
@@ -433,8 +434,8 @@ def program(command: str) -> tuple[list[str], str | None]:
         return w[:1], f"{head} --help"
     if head == "python":
         return w[:2], f".venv/bin/python {w[1]} --help"
-    if head == "ruff":
-        return w[:2], f".venv/bin/ruff {w[1]} --help"
+    if head in ("ruff", "uv"):
+        return w[:2], f".venv/bin/{head} {w[1]} --help"
     if head == "scripts/time-gaze-likelihood":
         return w[:1], None  # one optional positional (G), read from sys.argv
     raise AssertionError(f"no parser known for {command!r}")
