@@ -6,6 +6,8 @@ the joystick scaling per axis, so assistance never commands the arm faster than 
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from drake_sa.common.modes import Mode
@@ -63,3 +65,66 @@ def predict_then_act_belief(belief: np.ndarray,
 def clip_to_scaling(twist: np.ndarray, scaling: np.ndarray) -> np.ndarray:
     """Each axis clipped to the joystick's full-deflection speed."""
     return np.clip(twist, -scaling, scaling)
+
+
+# --- The user's override ---------------------------------------------------------------------
+#
+# A belief that has settled on the wrong goal makes the assistance pull toward it, and near that
+# goal the pull can cancel the user's push (the hand then hovers between the two; the harmonic
+# scenario's seed 5 did so for 25 s). A person expects shared control to give way when they keep
+# pushing against it, so the assistance yields to a sustained opposing command.
+
+
+@dataclasses.dataclass(frozen=True)
+class OverrideParams:
+    """When the assistance yields to the user (our choices, for "within about a second").
+
+    The override clock s [s] runs up while the user's push is opposed and back down otherwise;
+    the assistance keeps the share :func:`assistance_share` of its effect: all of it until
+    ``onset_s`` of opposition (a brief correction or a mode switch is no override), none from
+    ``full_s`` on.
+    """
+
+    #: Opposition shorter than this leaves the assistance alone: about a corrective
+    #: sub-movement's length (0.2-0.4 s).
+    onset_s: float = 0.3
+    #: By this much sustained opposition the assistance has yielded entirely.
+    full_s: float = 0.8
+    #: The clock runs back at this rate [s/s] once the push is no longer opposed, so the
+    #: assistance returns over (full_s − onset_s)/rate = 1 s and a 0.1 s mode switch in the middle
+    #: of a struggle does not hand the arm back.
+    release_rate: float = 0.5
+    #: A push is opposed when the command keeps less than this share of it (along the push).
+    kept_below: float = 0.5
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.onset_s < self.full_s:
+            raise ValueError(f"need 0 <= onset_s < full_s, got {self.onset_s}, {self.full_s}")
+        if not self.release_rate > 0.0:
+            raise ValueError(f"release_rate must be positive, got {self.release_rate}")
+
+
+def kept_share(user_twist: np.ndarray, command: np.ndarray, scaling: np.ndarray) -> float:
+    """How much of the user's push the command keeps, measured along the push:
+    (c·u)/(u·u) in joystick units (each axis over its full-deflection speed), so 1 is the push
+    untouched, 0 cancelled and below 0 reversed; NaN without a push."""
+    u = np.asarray(user_twist, dtype=float) / scaling
+    uu = float(u @ u)
+    if not uu > 1e-12:
+        return float("nan")
+    return float((np.asarray(command, dtype=float) / scaling) @ u / uu)
+
+
+def override_clock(clock: float, opposed: bool, dt: float, params: OverrideParams) -> float:
+    """One step of the override clock: up by dt while opposed, else down by release_rate·dt,
+    within [0, full_s]."""
+    step = dt if opposed else -params.release_rate * dt
+    return float(np.clip(clock + step, 0.0, params.full_s))
+
+
+def assistance_share(clock: float, params: OverrideParams | None) -> float:
+    """The share of its effect the assistance keeps at override clock ``clock``: 1 until onset_s,
+    falling linearly to 0 at full_s (always 1 without override params)."""
+    if params is None:
+        return 1.0
+    return float(np.clip((params.full_s - clock) / (params.full_s - params.onset_s), 0.0, 1.0))

@@ -15,6 +15,7 @@ from pydrake.geometry import Meshcat, MeshcatVisualizer
 from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
 from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
 
+from drake_sa.autonomy.assistance import OverrideParams
 from drake_sa.autonomy.goal_policy import TargetSet
 from drake_sa.autonomy.huber import FIX_MAGNITUDE_PARAMS, REFERENCE_PARAMS, HuberParams
 from drake_sa.autonomy.systems.assistance_controller import AssistanceController
@@ -124,6 +125,7 @@ def build_diagram(scenario: Scenario, condition: str = "teleop",
         builder.Connect(gaze.log_gaze_belief, estimator.GetInputPort("log_likelihood_gaze"))
     belief = estimator.GetOutputPort("belief")
 
+    assistance_share = None
     if condition == "teleop":
         command = user_twist
         assist = builder.AddNamedSystem("no_assistance", ConstantVectorSource(np.zeros(6)))
@@ -131,7 +133,8 @@ def build_diagram(scenario: Scenario, condition: str = "teleop",
     else:
         controller = builder.AddNamedSystem("assistance", AssistanceController(
             targets, scaling, condition.policy, alpha=controller_config.alpha,
-            fix_magnitude=controller_config.fix_magnitude, true_goal=true_goal))
+            fix_magnitude=controller_config.fix_magnitude, true_goal=true_goal,
+            override=OverrideParams() if controller_config.override else None, period=period))
         # The fix-magnitude variant's assistance has constants of its own.
         assist_evaluation = (add_evaluator("assist_goal_evaluator", FIX_MAGNITUDE_PARAMS)
                              if controller_config.fix_magnitude else goal_evaluation)
@@ -141,6 +144,7 @@ def build_diagram(scenario: Scenario, condition: str = "teleop",
         builder.Connect(assist_evaluation, controller.GetInputPort("goal_evaluation"))
         command = controller.GetOutputPort("V_WE_command")
         assist_twist = controller.GetOutputPort("V_WE_assist")
+        assistance_share = controller.GetOutputPort("assistance_share")
         if scenario.user.kind == UserKind.MESHCAT:  # still until the person's first input
             gate = builder.AddNamedSystem("assistance_gate", AssistanceGate(period))
             builder.Connect(user_twist, gate.GetInputPort("V_WE_user"))
@@ -168,6 +172,8 @@ def build_diagram(scenario: Scenario, condition: str = "teleop",
         "command": log("command", command),
         "belief": log("belief", belief),
     }
+    if assistance_share is not None:
+        logs["assistance_share"] = log("assistance_share", assistance_share)
     if gaze is not None:
         logs["gaze_belief"] = log("gaze_belief", gaze.gaze_belief)
     if gaze is not None and gaze.gaze_point is not None:

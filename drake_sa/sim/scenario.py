@@ -172,6 +172,9 @@ class ControllerConfig:
     alpha: typing.Optional[float] = None
     #: Rescale the command to the user's speed, with that variant's Huber constants (§2.5).
     fix_magnitude: bool = False
+    #: The assistance yields to a sustained opposing push (within 0.8 s; the timing is
+    #: drake_sa.autonomy.assistance.OverrideParams). False: it never yields, as the reference.
+    override: bool = True
     #: How a goal's targets combine: "min" (the reference) or "softmin" (log-sum-exp).
     aggregate: str = "min"
     softmin_temperature: float = 1.0

@@ -189,6 +189,10 @@ def run_trial(scenario: Scenario, condition: str = "teleop", meshcat: Meshcat | 
         "accuracy_at": accuracy_at(times, beliefs, final_goal),
         "p_true_final": float(beliefs[-1, final_goal]),
     }
+    if "assistance_share" in logs:
+        # How much of the trial the user spent overriding the assistance (share below 1).
+        metrics["overridden_fraction"] = float(
+            np.mean(logs["assistance_share"].data()[0] < 1.0))
     if trial.gaze is not None:
         metrics.update(_gaze_metrics(trial, context, logs))
     header, trace = _trace(logs, [g.name for g in station.goals])

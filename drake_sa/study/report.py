@@ -68,9 +68,9 @@ def condition_summary(rows: list[dict]) -> dict:
     summary["p_true_at"] = {f: describe([metric_value(r, f"p_true_at_{f}") for r in ok])
                             for f in ACCURACY_FRACTIONS}
     summary["p_true_final"] = describe([metric_value(r, "p_true_final") for r in ok])
-    if any("goal_fixation_share" in r for r in ok):
-        summary["goal_fixation_share"] = describe(
-            [metric_value(r, "goal_fixation_share") for r in ok])
+    for optional in ("goal_fixation_share", "overridden_fraction"):  # gaze / assistance only
+        if any(optional in r for r in ok):
+            summary[optional] = describe([metric_value(r, optional) for r in ok])
     return summary
 
 

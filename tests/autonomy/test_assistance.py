@@ -3,8 +3,15 @@
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.analysis import Simulator
 
-from drake_sa.autonomy.assistance import predict_then_act_belief
+from drake_sa.autonomy.assistance import (
+    OverrideParams,
+    assistance_share,
+    kept_share,
+    override_clock,
+    predict_then_act_belief,
+)
 from drake_sa.autonomy.goal_policy import TargetSet, evaluate_goals
 from drake_sa.autonomy.systems.assistance_controller import AssistanceController
 from drake_sa.autonomy.systems.goal_belief_estimator import GoalBeliefEstimator
@@ -190,3 +197,92 @@ def test_goal_evaluator_serves_the_evaluation_of_goal_policy():
     want = _evaluation(X_WE, twist)
     for field in ("V", "Q", "Q_idle", "action"):
         np.testing.assert_array_equal(getattr(got, field), getattr(want, field))
+
+
+# --- The user's override -----------------------------------------------------------------------
+
+def test_kept_share_by_hand():
+    u = np.array([0, 0, 0, 0.1, 0, 0])            # half deflection in +x
+    assert kept_share(u, u, SCALING) == pytest.approx(1.0, abs=1e-15)
+    assert kept_share(u, np.zeros(6), SCALING) == pytest.approx(0.0, abs=1e-15)
+    assert kept_share(u, -u, SCALING) == pytest.approx(-1.0, abs=1e-15)
+    # What the command adds across the push does not count: (0.1·0.1)/(0.1²) in m/s.
+    assert kept_share(u, [0, 0, 0, 0.1, 0.2, 0], SCALING) == pytest.approx(1.0, abs=1e-15)
+    # Joystick units: 0.2 rad/s of yaw is half deflection, like 0.1 m/s. u = (½ yaw, ½ x);
+    # c = (¼ yaw, ½ x) keeps (¼·½ + ½·½)/(½² + ½²) = 0.75.
+    u = np.array([0, 0, 0.2, 0.1, 0, 0])
+    assert kept_share(u, [0, 0, 0.1, 0.1, 0, 0], SCALING) == pytest.approx(0.75, abs=1e-15)
+    assert np.isnan(kept_share(np.zeros(6), u, SCALING))
+
+
+def test_the_override_clock_and_the_share_it_leaves():
+    params = OverrideParams()                      # onset 0.3 s, full 0.8 s, release 0.5/s
+    clock, shares = 0.0, []
+    for _ in range(40):                            # 1 s of opposition at 40 Hz
+        clock = override_clock(clock, True, 0.025, params)
+        shares.append(assistance_share(clock, params))
+    # The share is 1 through 0.3 s, (0.8 − t)/0.5 after, 0 from 0.8 s; the clock stops at 0.8.
+    assert shares[11] == 1.0                                        # t = 0.3 s
+    assert shares[19] == pytest.approx((0.8 - 0.5) / 0.5, abs=1e-12)   # t = 0.5 s
+    assert shares[31:] == [0.0] * 9 and clock == pytest.approx(0.8, abs=1e-12)
+    # Released, it runs back at half speed: 0.25 s later the clock is at 0.675 (share 0.25) ...
+    for _ in range(10):
+        clock = override_clock(clock, False, 0.025, params)
+    assert assistance_share(clock, params) == pytest.approx(0.25, abs=1e-12)
+    # ... and the assistance is whole again 1 s after the release, never below a clock of 0.
+    for _ in range(400):
+        clock = override_clock(clock, False, 0.025, params)
+    assert clock == 0.0 and assistance_share(clock, params) == 1.0
+    assert assistance_share(0.8, None) == 1.0
+    with pytest.raises(ValueError, match="onset_s < full_s"):
+        OverrideParams(onset_s=0.8, full_s=0.8)
+
+
+def _step_controller(dut, context, steps):
+    for _ in range(steps):
+        context.get_mutable_discrete_state().SetFrom(dut.EvalUniquePeriodicDiscreteUpdate(context))
+
+
+def _pushing_against_goal_0(dut):
+    """The belief sure of goal 0 at +x; the user, 10 cm short of it, pushing gently (a quarter
+    deflection, 0.05 m/s) for goal 2 at −x. The assistance pulls at its far-field 2.45/40 =
+    0.061 m/s in +x, more than the push: the hand would creep back toward goal 0."""
+    context = dut.CreateDefaultContext()
+    X_WE = RigidTransform(RotationMatrix(I3), [0.4, 0.0, 0.0])
+    user = np.array([0, 0, 0, -0.05, 0, 0])
+    dut.GetInputPort("X_WE").FixValue(context, X_WE)
+    dut.GetInputPort("V_WE_user").FixValue(context, user)
+    dut.GetInputPort("belief").FixValue(context, np.array([1.0, 0.0, 0.0]))
+    dut.GetInputPort("goal_evaluation").FixValue(context, _evaluation(X_WE, user))
+    return context, user
+
+
+def test_the_assistance_yields_to_a_user_who_keeps_pushing_against_it():
+    dut = AssistanceController(THREE_GOALS, SCALING)
+    context, user = _pushing_against_goal_0(dut)
+    command = dut.GetOutputPort("V_WE_command")
+    share = dut.GetOutputPort("assistance_share")
+    policy = command.Eval(context).copy()
+    np.testing.assert_allclose(policy, [0, 0, 0, -0.05 + 2.45 / 40, 0, 0], atol=1e-12)
+    assert kept_share(user, policy, SCALING) < 0.0 and share.Eval(context)[0] == 1.0
+    _step_controller(dut, context, 12)            # 0.3 s: a correction, not yet an override
+    np.testing.assert_array_equal(command.Eval(context), policy)
+    _step_controller(dut, context, 20)            # 0.8 s: the user drives alone
+    assert share.Eval(context)[0] == 0.0
+    np.testing.assert_array_equal(command.Eval(context), user)
+    np.testing.assert_array_equal(dut.GetOutputPort("V_WE_assist").Eval(context), np.zeros(6))
+    # The user lets go: the assistance is whole again within a second.
+    dut.GetInputPort("V_WE_user").FixValue(context, np.zeros(6))
+    _step_controller(dut, context, 40)           # the clock back from 0.8 to 0.3
+    assert share.Eval(context)[0] == pytest.approx(1.0, abs=1e-12)
+
+
+def test_without_the_override_and_for_the_oracle_the_assistance_never_yields():
+    for dut in (AssistanceController(THREE_GOALS, SCALING, override=None),
+                AssistanceController(THREE_GOALS, SCALING, "oracle", true_goal=0)):
+        context, _ = _pushing_against_goal_0(dut)
+        policy = dut.GetOutputPort("V_WE_command").Eval(context).copy()
+        simulator = Simulator(dut, context)
+        simulator.AdvanceTo(2.0)                  # 80 ticks of opposition
+        np.testing.assert_array_equal(dut.GetOutputPort("V_WE_command").Eval(context), policy)
+        assert dut.GetOutputPort("assistance_share").Eval(context)[0] == 1.0

@@ -49,3 +49,29 @@ def test_detected_fiducials_render_and_write_the_heatmap_video(tmp_path):
     ok, frame = capture.read()
     assert ok and frame.shape == (720, 1280, 3)
     assert frame.std() > 10  # a real picture, not a blank frame
+
+
+#: Eyes that never look at the goal: no initial glance, no lead before the grasp, no free
+#: fixation on it; most fixations on the other objects, so the gaze belief is sure of the wrong
+#: one all trial long.
+EYES_ELSEWHERE = {"goal_fixation_share": 0.0, "no_goal_fixation_trial_rate": 0.0,
+                  "other_objects_share": 0.6, "end_effector_share": 0.2, "table_share": 0.1,
+                  "robot_share": 0.1, "initial_glance_s": 0.0, "grasp_lead_s": 0.0}
+
+
+@pytest.mark.parametrize("override", [True, False])
+def test_a_user_who_wants_the_jar_while_the_eyes_look_elsewhere(override):
+    """gaze_only with the eyes on the other objects: the assistance pulls toward them all trial.
+    With the override the user's sustained push wins and the arm reaches the jar (9.6 s here);
+    without it the pull holds the hand away and the trial runs out (it does at 30 s too)."""
+    scenario = load_scenario()
+    scenario.user.goal = "jar"
+    scenario.duration = 15.0
+    scenario.gaze.localization = "projected"
+    scenario.gaze.user = EYES_ELSEWHERE
+    scenario.controller.override = override
+    m = run_trial(scenario, "gaze_only").metrics
+    assert m["p_true_final"] < 0.1          # the belief was wrong to the end
+    assert m["success"] == override
+    # The user overrode for part of the trial, and only where the override is on.
+    assert (0.0 < m["overridden_fraction"] < 1.0) if override else m["overridden_fraction"] == 0.0

@@ -5,14 +5,18 @@ from __future__ import annotations
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
-from pydrake.systems.framework import Context, LeafSystem, ValueProducer
+from pydrake.systems.framework import Context, DiscreteValues, LeafSystem, ValueProducer
 
 from drake_sa.autonomy.approach import approach_aim, best_target, desired_deflection
 from drake_sa.autonomy.assistance import (
     AssistancePolicy,
+    OverrideParams,
+    assistance_share,
     clip_to_scaling,
     combine,
+    kept_share,
     match_user_speed,
+    override_clock,
     predict_then_act_belief,
     qmdp_assistance,
 )
@@ -36,6 +40,14 @@ class AssistanceController(LeafSystem):
 
     The command is clipped per axis to the joystick scaling.
 
+    The user can always override (``override``, :class:`~drake_sa.autonomy.assistance.
+    OverrideParams`; None turns it off): every ``period`` the controller checks whether the
+    policy's command keeps less than half of the user's push along it
+    (:func:`~drake_sa.autonomy.assistance.kept_share`) and runs its override clock up or down;
+    the command is the user's twist plus ``assistance_share`` of what the policy would add, so a
+    user who keeps pushing against the assistance for 0.8 s drives the arm alone until the
+    policy agrees again. The oracle ignores the user by definition and never yields.
+
     .. pydrake_system::
 
         name: AssistanceController
@@ -47,21 +59,26 @@ class AssistanceController(LeafSystem):
         output_ports:
         - V_WE_command
         - V_WE_assist
+        - assistance_share
 
     ``goal_evaluation`` is the :class:`~drake_sa.autonomy.systems.goal_evaluator.GoalEvaluator`'s
     output (unused by the oracle); ``V_WE_assist`` is what the controller adds to the user's
-    twist (command − user).
+    twist (command − user); ``assistance_share`` (1) the share of the policy's effect kept, 1
+    before the first update.
     """
 
     def __init__(self, targets: TargetSet, scaling: np.ndarray,
                  policy: AssistancePolicy | str = AssistancePolicy.QMDP, *,
                  alpha: float | None = None, fix_magnitude: bool = False, true_goal: int = -1,
-                 oracle_gains: tuple[float, float] = (40.0, 10.0)):
+                 oracle_gains: tuple[float, float] = (40.0, 10.0),
+                 override: OverrideParams | None = OverrideParams(), period: float = 0.025):
         super().__init__()
         policy = AssistancePolicy.parse(policy, "AssistanceController: policy")
         if policy == AssistancePolicy.ORACLE and not 0 <= true_goal < targets.num_goals:
             raise ValueError("the oracle needs the true goal's index")
         self._targets, self._scaling, self._policy = targets, np.asarray(scaling), policy
+        self._override = None if policy == AssistancePolicy.ORACLE else override
+        self._period = float(period)
         self._alpha, self._fix_magnitude = alpha, fix_magnitude
         self._oracle_gains = oracle_gains
         mine = targets.goal_of_target == true_goal
@@ -74,11 +91,18 @@ class AssistanceController(LeafSystem):
         self._goal_evaluation_input = self.DeclareAbstractInputPort(
             "goal_evaluation", AbstractValue.Make(GoalEvaluation(
             *[np.zeros(G)] * 3, np.zeros((G, 6)))))
-        # Both outputs derive from one command, computed once per input change.
+        self._clock = self.DeclareDiscreteState(1)
+        if self._override is not None:
+            self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update_clock)
+        # The policy's command, computed once per input change, serves the clock and the outputs.
+        self._policy_command = self.DeclareCacheEntry(
+            "policy_command", ValueProducer(allocate=AbstractValue.Make(np.zeros(6)).Clone,
+                                            calc=self._calc_policy_command),
+            {self.all_input_ports_ticket()})
         command = self.DeclareCacheEntry(
             "command", ValueProducer(allocate=AbstractValue.Make(np.zeros(6)).Clone,
                                      calc=self._calc_command),
-            {self.all_input_ports_ticket()})
+            {self._policy_command.ticket(), self.xd_ticket()})
         self.DeclareVectorOutputPort(
             "V_WE_command", 6, lambda c, out: out.SetFromVector(command.Eval(c)),
             prerequisites_of_calc={command.ticket()})
@@ -86,8 +110,33 @@ class AssistanceController(LeafSystem):
             "V_WE_assist", 6,
             lambda c, out: out.SetFromVector(command.Eval(c) - self._V_WE_user_input.Eval(c)),
             prerequisites_of_calc={command.ticket()})
+        self.DeclareVectorOutputPort(
+            "assistance_share", 1, lambda c, out: out.SetFromVector([self._share(c)]),
+            prerequisites_of_calc={self.xd_ticket()})
+
+    def _share(self, context: Context) -> float:
+        return assistance_share(context.get_discrete_state(self._clock).value()[0],
+                                self._override)
+
+    def _update_clock(self, context: Context, state: DiscreteValues) -> None:
+        kept = kept_share(self._V_WE_user_input.Eval(context),
+                          self._policy_command.Eval(context), self._scaling)
+        opposed = bool(kept < self._override.kept_below)  # NaN (no push) is not opposed
+        clock = context.get_discrete_state(self._clock).value()[0]
+        state.set_value(self._clock, [override_clock(clock, opposed, self._period,
+                                                     self._override)])
 
     def _calc_command(self, context: Context, cache: AbstractValue) -> None:
+        policy = self._policy_command.Eval(context)
+        share = self._share(context)
+        if share == 1.0:
+            cache.set_value(policy)
+            return
+        user = self._V_WE_user_input.Eval(context)
+        # Both ends are within the scaling, so their blend is.
+        cache.set_value(user + share * (policy - user))
+
+    def _calc_policy_command(self, context: Context, cache: AbstractValue) -> None:
         X_WE = self._X_WE_input.Eval(context)
         p, R = X_WE.translation(), X_WE.rotation().matrix()
         user = self._V_WE_user_input.Eval(context)
