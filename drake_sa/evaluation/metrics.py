@@ -80,3 +80,36 @@ def fixation_goal_share(labels: np.ndarray, goal_label: int, target_labels: tupl
     if not np.any(starts):
         return None
     return float(np.mean(labels[starts] == goal_label))
+
+
+#: The quarters of a trial the belief scores are also given for (by control tick).
+QUARTERS = 4
+
+
+def belief_scores(beliefs: np.ndarray, goal: int) -> dict[str, float]:
+    """How well the belief that drove the arm knew the goal, averaged over the control ticks.
+
+    A belief is used at every tick of a reach, so it is scored at every tick, not only at the
+    end: ``log_p_true_mean`` is the mean of log p(true goal) [nats] (0 is certainty on the goal,
+    log(1/G) the uniform prior), ``brier_mean`` the mean Brier score Σ_g (b_g − [g = goal])²
+    (0 is certainty on the goal, 2 certainty on another). ``log_p_true_q1`` … ``q4`` and
+    ``brier_q1`` … ``q4`` are the same over each quarter of the ticks (the ticks are uniform in
+    time, so a quarter of them is a quarter of the trial). NaN for a quarter without ticks.
+    """
+    beliefs = np.asarray(beliefs, dtype=float)
+    truth = np.zeros(beliefs.shape[1])
+    truth[goal] = 1.0
+    # The estimator keeps every goal above its floor, so log is finite; tiny guards a 0 from
+    # elsewhere (a hand-made trace) from becoming −inf.
+    log_p = np.log(np.maximum(beliefs[:, goal], np.finfo(float).tiny))
+    brier = np.sum((beliefs - truth) ** 2, axis=1)
+
+    def mean(x: np.ndarray) -> float:
+        return float(np.mean(x)) if x.size else float("nan")
+
+    scores = {"log_p_true_mean": mean(log_p), "brier_mean": mean(brier)}
+    for q, (lp, br) in enumerate(zip(np.array_split(log_p, QUARTERS),
+                                     np.array_split(brier, QUARTERS)), start=1):
+        scores[f"log_p_true_q{q}"] = mean(lp)
+        scores[f"brier_q{q}"] = mean(br)
+    return scores

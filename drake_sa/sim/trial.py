@@ -24,6 +24,7 @@ from drake_sa.evaluation.metrics import (
     accuracy_at,
     active_fraction,
     at_goal,
+    belief_scores,
     completion_time,
     fixation_goal_share,
     input_integral,
@@ -188,6 +189,7 @@ def run_trial(scenario: Scenario, condition: str = "teleop", meshcat: Meshcat | 
                                    else stabilized / context.get_time()),
         "accuracy_at": accuracy_at(times, beliefs, final_goal),
         "p_true_final": float(beliefs[-1, final_goal]),
+        **belief_scores(beliefs, final_goal),
     }
     if "assistance_share" in logs:
         # How much of the trial the user spent overriding the assistance (share below 1).

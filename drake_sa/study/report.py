@@ -26,7 +26,7 @@ _log = logging.getLogger(__name__)
 
 #: Continuous metrics summarised per condition (median, IQR) and compared pair by pair.
 CONTINUOUS_METRICS = ("completion_time_s", "active_fraction", "input_integral",
-                      "stabilization_fraction")
+                      "stabilization_fraction", "log_p_true_mean", "brier_mean")
 #: Metrics compared with the reference condition, pair by pair (success as 0/1).
 PAIRED_METRICS = ("success",) + CONTINUOUS_METRICS
 #: A group's paired comparisons in summary.json: {condition: {metric: Interval.as_dict()}}.
@@ -37,7 +37,8 @@ MIN_PAIRS = 10
 #: difference below 0 means).
 DIFFERENCE_METRICS = {"completion_time_s": ("completion time [s]", "faster"),
                       "input_integral": ("input integral [s]", "less input"),
-                      "stabilization_fraction": ("stabilisation fraction", "earlier")}
+                      "stabilization_fraction": ("stabilisation fraction", "earlier"),
+                      "log_p_true_mean": ("mean log p(true goal) [nats]", "less on the goal")}
 
 
 def metric_value(row: dict, metric: str) -> float:
@@ -226,9 +227,9 @@ def summary_markdown(summary: dict) -> str:
         if study["sweep"] is not None:
             lines += [f"## {study['sweep']['field']} = {group['sweep_value']:g}", ""]
         lines += ["| condition | trials | success | completion time [s] | active fraction | "
-                  "input integral [s] | stabilisation fraction | accuracy 25/50/75% | "
-                  "median p(true goal) 25/50/75% |",
-                  "|---|---|---|---|---|---|---|---|---|"]
+                  "input integral [s] | stabilisation fraction | mean log p(true goal) | "
+                  "mean Brier | accuracy 25/50/75% | median p(true goal) 25/50/75% |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|"]
         for name, c in group["conditions"].items():
             accuracy = "/".join(_f(c["accuracy_at"][f]) for f in ACCURACY_FRACTIONS)
             p_true = "/".join(_f(c["p_true_at"][f]["median"]) for f in ACCURACY_FRACTIONS)
@@ -236,15 +237,17 @@ def summary_markdown(summary: dict) -> str:
                          f"{_quartiles(c['completion_time_s'])} | "
                          f"{_quartiles(c['active_fraction'])} | "
                          f"{_quartiles(c['input_integral'])} | "
-                         f"{_quartiles(c['stabilization_fraction'])} | {accuracy} | "
-                         f"{p_true} |")
+                         f"{_quartiles(c['stabilization_fraction'])} | "
+                         f"{_quartiles(c['log_p_true_mean'])} | "
+                         f"{_quartiles(c['brier_mean'])} | {accuracy} | {p_true} |")
         paired = group.get(f"paired_vs_{study['reference']}")
         if paired:
             lines += ["", f"Paired differences, condition − {study['reference']}: mean over "
                       "(user, scene) pairs [bootstrap 95% interval] (n pairs).", "",
                       "| condition | success | completion time [s] | active fraction | "
-                      "input integral [s] | stabilisation fraction |",
-                      "|---|---|---|---|---|---|"]
+                      "input integral [s] | stabilisation fraction | mean log p(true goal) | "
+                      "mean Brier |",
+                      "|---|---|---|---|---|---|---|---|"]
             for name, metrics in paired.items():
                 cells = [f"{_interval(metrics[m])} ({metrics[m]['n']})" for m in PAIRED_METRICS]
                 lines.append(f"| {name} | " + " | ".join(cells) + " |")
@@ -343,7 +346,11 @@ def plot_paired_differences(out: Path, suffix: str, group: dict, title: str) -> 
             ylabel=difference_label(metric, REFERENCE_CONDITION),
             notes={c: _pairs_note(cell["n"]) for c, cell in cells.items()}, colors=colors))
     path = out / f"paired_differences{suffix}.png"
-    plots.write_png(path, np.hstack(panels))
+    # Two panels a row, so that the figure keeps a page's proportions as metrics are added.
+    if len(panels) % 2:
+        panels.append(np.full_like(panels[0], 255))
+    plots.write_png(path, np.vstack([np.hstack(panels[i:i + 2])
+                                     for i in range(0, len(panels), 2)]))
     return path
 
 

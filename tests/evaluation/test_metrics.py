@@ -6,6 +6,7 @@ import pytest
 from drake_sa.evaluation.metrics import (
     accuracy_at,
     active_fraction,
+    belief_scores,
     completion_time,
     fixation_goal_share,
     input_integral,
@@ -47,3 +48,23 @@ def test_fixation_goal_share_counts_fixations_not_samples():
     assert fixation_goal_share(labels, 0, (0, 1, 2, 3, 4)) == pytest.approx(3 / 6)
     assert fixation_goal_share([5, 5, 6], 0, (0, 1, 2, 3, 4)) is None
     assert fixation_goal_share([6, 6], 0, (0, 1, 2, 3, 4), (6,)) is None
+
+
+def test_belief_scores_by_hand():
+    # Eight ticks over two goals, the true goal 0: uniform for the first quarter, then 0.8,
+    # then certainty (capped as the estimator caps it), then 0.2 (a wrong turn at the end).
+    p = np.array([0.5, 0.5, 0.8, 0.8, 0.99, 0.99, 0.2, 0.2])
+    scores = belief_scores(np.column_stack([p, 1 - p]), goal=0)
+    log_p = np.log([0.5, 0.8, 0.99, 0.2])
+    brier = 2 * (1 - np.array([0.5, 0.8, 0.99, 0.2])) ** 2   # (1 − p)² + (0 − (1 − p))²
+    for q in range(4):
+        assert scores[f"log_p_true_q{q + 1}"] == pytest.approx(log_p[q], abs=1e-12)
+        assert scores[f"brier_q{q + 1}"] == pytest.approx(brier[q], abs=1e-12)
+    assert scores["log_p_true_mean"] == pytest.approx(np.mean(log_p), abs=1e-12)
+    assert scores["brier_mean"] == pytest.approx(np.mean(brier), abs=1e-12)
+    # The uniform prior over 4 goals scores log(1/4) and 3/4; a belief of 0 stays finite.
+    uniform = belief_scores(np.full((3, 4), 0.25), goal=2)
+    assert uniform["log_p_true_mean"] == pytest.approx(np.log(0.25), abs=1e-12)
+    assert uniform["brier_mean"] == pytest.approx(0.75, abs=1e-12)
+    assert np.isnan(uniform["log_p_true_q4"])           # 3 ticks: the last quarter has none
+    assert np.isfinite(belief_scores(np.array([[1.0, 0.0]]), goal=1)["log_p_true_mean"])

@@ -71,12 +71,20 @@ def interval(estimate: float, low: float, high: float, n: int = 12) -> dict:
     return {"estimate": estimate, "low": low, "high": high, "n": n}
 
 
-def paired_cells(completion: tuple, integral: tuple, stabilization: tuple, n: int = 12) -> dict:
+def paired_cells(completion: tuple, integral: tuple, stabilization: tuple,
+                 log_p_true: tuple = (0.0, 0.0, 0.0), n: int = 12) -> dict:
     """A condition's paired_vs_shared entry from hand-given (estimate, low, high) triples."""
     cells = {m: interval(0.0, 0.0, 0.0, n) for m in PAIRED_METRICS}
     cells.update(completion_time_s=interval(*completion, n), input_integral=interval(*integral, n),
-                 stabilization_fraction=interval(*stabilization, n))
+                 stabilization_fraction=interval(*stabilization, n),
+                 log_p_true_mean=interval(*log_p_true, n))
     return cells
+
+
+def panel_of(image: np.ndarray, index: int) -> np.ndarray:
+    """The paired chart's panel ``index``: two 800 × 500 panels a row, left to right."""
+    row, column = divmod(index, 2)
+    return image[500 * row:500 * (row + 1), 800 * column:800 * (column + 1)]
 
 
 # --------------------------------------------------------------------------------------------
@@ -141,17 +149,18 @@ def test_the_completion_time_axis_starts_at_zero(tmp_path):
 
 def test_the_paired_chart_draws_each_difference_at_its_rows(tmp_path):
     # teleop is slower than shared, shared_gaze faster: condition − shared < 0 means faster.
-    paired = {"teleop": paired_cells((1.3, 0.9, 1.9), (1.5, 0.9, 2.4), (0.0, -0.01, 0.01)),
+    paired = {"teleop": paired_cells((1.3, 0.9, 1.9), (1.5, 0.9, 2.4), (0.0, -0.01, 0.01),
+                                     (-0.5, -0.9, -0.2)),
               "shared_gaze": paired_cells((-0.4, -0.7, -0.1), (-0.3, -0.6, 0.1),
-                                          (0.2, 0.1, 0.3))}
+                                          (0.2, 0.1, 0.3), (0.3, 0.1, 0.45))}
     path = plot_paired_differences(tmp_path, "-x=1", {"paired_vs_shared": paired}, " (x = 1)")
     assert path == tmp_path / "paired_differences-x=1.png"
     image = cv2.imread(str(path))
-    assert image.shape == (500, 3 * 800, 3)
+    assert image.shape == (2 * 500, 2 * 800, 3)
     xlim = (-0.5, 1.5)
-    panels = ("completion_time_s", "input_integral", "stabilization_fraction")
+    panels = ("completion_time_s", "input_integral", "stabilization_fraction", "log_p_true_mean")
     for panel, metric in enumerate(panels):
-        chart = image[:, 800 * panel:800 * (panel + 1)]
+        chart = panel_of(image, panel)
         triples = {c: [paired[c][metric][k] for k in ("estimate", "low", "high")]
                    for c in paired}
         values = [v for t in triples.values() for v in t]
@@ -163,7 +172,7 @@ def test_the_paired_chart_draws_each_difference_at_its_rows(tmp_path):
             assert np.all(is_color(chart[row_of(high, ylim):row_of(low, ylim) + 1, col], color))
             assert np.all(is_color(chart[row_of(estimate, ylim), col - 3:col + 4], color))
     # Faster than shared: the whole completion interval is below the zero line.
-    completion = image[:, :800]
+    completion = panel_of(image, 0)
     ylim = padded(-0.7, 1.9)
     col = col_of(1, xlim)
     drawn = np.flatnonzero(is_color(completion[:, col], condition_color("shared_gaze")))
@@ -179,9 +188,11 @@ def test_the_paired_chart_notes_the_pairs_and_needs_paired_entries(tmp_path):
     many = cv2.imread(str(many))
     few = {"teleop": {m: dict(c, n=4) for m, c in cells.items()}}
     few = cv2.imread(str(plot_paired_differences(tmp_path, "", {"paired_vs_shared": few}, "")))
-    changed = np.flatnonzero(np.any(many != few, axis=(1, 2)))
-    assert changed.size > 0 and changed.min() > BOTTOM + 20  # only the notes under the labels
-    assert np.any(is_color(few[BOTTOM + 20:], MUTED))
+    for panel in range(4):  # in each panel, only the notes under the labels change
+        changed = np.flatnonzero(np.any(panel_of(many, panel) != panel_of(few, panel),
+                                        axis=(1, 2)))
+        assert changed.size > 0 and changed.min() > BOTTOM + 20
+        assert np.any(is_color(panel_of(few, panel)[BOTTOM + 20:], MUTED))
     assert plot_paired_differences(tmp_path, "-none", {"conditions": {}}, "") is None
     assert plot_paired_differences(tmp_path, "-empty", {"paired_vs_shared": {}}, "") is None
     assert not (tmp_path / "paired_differences-none.png").exists()
@@ -269,7 +280,7 @@ def test_run_study_writes_a_paired_chart_per_sweep_value(tmp_path, monkeypatch, 
         study.run_study(config, tmp_path, jobs=1, progress=False)
     for value in ("0.1", "0.5"):
         image = cv2.imread(str(tmp_path / f"paired_differences-goal_fixation_share={value}.png"))
-        assert image is not None and image.shape == (500, 2400, 3)
+        assert image is not None and image.shape == (1000, 1600, 3)
         assert np.any(is_color(image, condition_color("shared_gaze")))
         assert not np.any(is_color(image, condition_color("shared")))  # the reference
     assert cv2.imread(str(tmp_path / "differences_vs_goal_fixation_share.png")) is not None
