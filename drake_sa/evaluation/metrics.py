@@ -113,3 +113,10 @@ def belief_scores(beliefs: np.ndarray, goal: int) -> dict[str, float]:
         scores[f"log_p_true_q{q}"] = mean(lp)
         scores[f"brier_q{q}"] = mean(br)
     return scores
+
+
+def early_belief_peak(times: np.ndarray, beliefs: np.ndarray, until_s: float = 0.2) -> float:
+    """The largest probability any one goal had over the first ``until_s`` of the trial: how
+    sure the belief got before there was much to be sure from (NaN without a tick there)."""
+    early = np.asarray(times) <= until_s
+    return float(np.max(beliefs[early])) if np.any(early) else float("nan")

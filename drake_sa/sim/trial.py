@@ -26,6 +26,7 @@ from drake_sa.evaluation.metrics import (
     at_goal,
     belief_scores,
     completion_time,
+    early_belief_peak,
     fixation_goal_share,
     input_integral,
     stabilization_time,
@@ -190,6 +191,7 @@ def run_trial(scenario: Scenario, condition: str = "teleop", meshcat: Meshcat | 
         "accuracy_at": accuracy_at(times, beliefs, final_goal),
         "p_true_final": float(beliefs[-1, final_goal]),
         **belief_scores(beliefs, final_goal),
+        "belief_peak_first_0.2s": early_belief_peak(times, beliefs, 0.2),
     }
     if "assistance_share" in logs:
         # How much of the trial the user spent overriding the assistance (share below 1).

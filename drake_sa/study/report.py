@@ -69,9 +69,10 @@ def condition_summary(rows: list[dict]) -> dict:
     summary["p_true_at"] = {f: describe([metric_value(r, f"p_true_at_{f}") for r in ok])
                             for f in ACCURACY_FRACTIONS}
     summary["p_true_final"] = describe([metric_value(r, "p_true_final") for r in ok])
-    for optional in ("goal_fixation_share", "overridden_fraction"):  # gaze / assistance only
-        if any(optional in r for r in ok):
-            summary[optional] = describe([metric_value(r, optional) for r in ok])
+    # Summarised, not paired; the first two only where there is gaze / assistance.
+    for metric in ("goal_fixation_share", "overridden_fraction", "belief_peak_first_0.2s"):
+        if any(metric in r for r in ok):
+            summary[metric] = describe([metric_value(r, metric) for r in ok])
     return summary
 
 

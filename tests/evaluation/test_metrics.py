@@ -8,6 +8,7 @@ from drake_sa.evaluation.metrics import (
     active_fraction,
     belief_scores,
     completion_time,
+    early_belief_peak,
     fixation_goal_share,
     input_integral,
     stabilization_time,
@@ -68,3 +69,12 @@ def test_belief_scores_by_hand():
     assert uniform["brier_mean"] == pytest.approx(0.75, abs=1e-12)
     assert np.isnan(uniform["log_p_true_q4"])           # 3 ticks: the last quarter has none
     assert np.isfinite(belief_scores(np.array([[1.0, 0.0]]), goal=1)["log_p_true_mean"])
+
+
+def test_early_belief_peak_looks_only_at_the_first_fifth_of_a_second():
+    times = np.array([0.0, 0.1, 0.2, 0.3])
+    beliefs = np.array([[0.25] * 4, [0.5, 0.2, 0.2, 0.1], [0.1, 0.7, 0.1, 0.1],
+                        [0.97, 0.01, 0.01, 0.01]])
+    assert early_belief_peak(times, beliefs) == 0.7          # t = 0.2 s is in, 0.3 s is not
+    assert early_belief_peak(times, beliefs, until_s=0.1) == 0.5
+    assert np.isnan(early_belief_peak(times + 1.0, beliefs))
