@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from drake_sa.cli.outputs import check_out_dir, check_out_file
+from drake_sa.common.confidence import DEFAULT_MIN_CONFIDENCE
 from drake_sa.errors import ReplayError
 from drake_sa.evaluation.replay import (
     BASELINES,
@@ -49,7 +50,6 @@ from drake_sa.evaluation.replay import (
 from drake_sa.gaze.attention import PARAMS_FILE, AttentionParams, params_record
 from drake_sa.gaze.likelihood import sigma_pixels
 from drake_sa.trackers.episodes import Episode, read_episode
-from drake_sa.trackers.pupil import DEFAULT_MIN_CONFIDENCE
 
 _log = logging.getLogger(__name__)
 

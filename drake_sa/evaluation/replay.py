@@ -45,11 +45,11 @@ from collections.abc import Callable, Mapping, Sequence
 import numpy as np
 
 from drake_sa.autonomy.belief import normalize_log
+from drake_sa.common.confidence import DEFAULT_MIN_CONFIDENCE
 from drake_sa.gaze.attention import AttentionFilter, AttentionParams, AttentionState, default_params
 from drake_sa.gaze.filters import HmmGoalFilter, KalmanGoalFilter, run_filter
 from drake_sa.gaze.likelihood import DEFAULT_SIGMA_DEG, gaze_log_likelihood, sigma_pixels
 from drake_sa.trackers.episodes import Episode
-from drake_sa.trackers.pupil import DEFAULT_MIN_CONFIDENCE
 
 _log = logging.getLogger(__name__)
 

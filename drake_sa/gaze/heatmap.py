@@ -18,7 +18,7 @@ from collections.abc import Sequence
 import cv2
 import numpy as np
 
-from drake_sa.trackers.pupil import DEFAULT_MIN_CONFIDENCE
+from drake_sa.common.confidence import DEFAULT_MIN_CONFIDENCE
 
 #: Below this field value the image is left exactly as it was; the colour fades in over
 #: [OVERLAY_THRESHOLD, 2·OVERLAY_THRESHOLD] so blobs have no hard rim.

@@ -18,8 +18,8 @@ import math
 import numpy as np
 
 from drake_sa.autonomy.belief import logsumexp, normalize_log
+from drake_sa.common.confidence import DEFAULT_MIN_CONFIDENCE
 from drake_sa.common.modes import Mode
-from drake_sa.trackers.pupil import DEFAULT_MIN_CONFIDENCE
 
 #: σ of the likelihood in degrees of visual angle. Our choice (the paper gives none): Pupil Core's
 #: 3D-mode accuracy is ~1.5° (2D ~0.6°), and a fixation on a 7–8 cm object at ~60 cm can land

@@ -90,7 +90,7 @@ def participant_quality(folder: Path) -> dict[str, str]:
     path = Path(folder) / "setup" / "participants.csv"
     if not path.is_file():
         return {}
-    from drake_sa.trackers.pupil import read_csv_table
+    from drake_sa.trackers.csv_table import read_csv_table
 
     table = read_csv_table(path)
     return dict(zip(table.texts("id"), table.texts(QUALITY_COLUMN)))

@@ -63,20 +63,17 @@ from pathlib import Path
 
 import numpy as np
 
+from drake_sa.trackers.csv_table import CsvTable, NumberTable, read_csv_table, read_number_table
 from drake_sa.trackers.pupil import (
-    CsvTable,
     DataFileError,
     GazePositions,
     MarkerDetections,
-    NumberTable,
     SurfaceGaze,
     check_confidence,
     check_finite,
     check_order,
     load_json,
     marker_tracks,
-    read_csv_table,
-    read_number_table,
 )
 
 _log = logging.getLogger(__name__)

@@ -51,8 +51,8 @@ from pathlib import Path
 import numpy as np
 
 from drake_sa.errors import DataFileError
+from drake_sa.trackers.csv_table import CsvTable, read_csv_table
 from drake_sa.trackers.episodes import Episode
-from drake_sa.trackers.pupil import CsvTable, read_csv_table
 
 _log = logging.getLogger(__name__)
 

@@ -8,13 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from drake_sa.trackers.csv_table import read_csv_table, read_number_table
 from drake_sa.trackers.pupil import (
     DataFileError,
     read_blinks,
-    read_csv_table,
     read_fixations,
     read_gaze_positions,
-    read_number_table,
     read_surface_gaze,
     read_world_timestamps,
 )

@@ -8,6 +8,7 @@ from collections.abc import Mapping
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
+from drake_sa.common.confidence import DEFAULT_MIN_CONFIDENCE
 from drake_sa.gaze.attention import (
     AttentionFilter,
     AttentionParams,
@@ -17,7 +18,6 @@ from drake_sa.gaze.attention import (
 )
 from drake_sa.gaze.filters import FilterKind, HmmGoalFilter, KalmanGoalFilter, KalmanState
 from drake_sa.gaze.likelihood import DEFAULT_SIGMA_DEG, gaze_log_likelihood, sigma_pixels
-from drake_sa.trackers.pupil import DEFAULT_MIN_CONFIDENCE
 
 FILTERS = {FilterKind.KALMAN: KalmanGoalFilter, FilterKind.HMM: HmmGoalFilter}
 #: The smallest probability the log output takes (a filter with a zero floor / ε could give

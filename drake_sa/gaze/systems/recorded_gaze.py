@@ -19,9 +19,9 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, Context
 from pydrake.systems.sensors import ImageRgba8U
 
+from drake_sa.common.confidence import DEFAULT_MIN_CONFIDENCE
 from drake_sa.gaze.systems.gaze_source import NO_GAZE, GazeSource
 from drake_sa.trackers.pupil import (
-    DEFAULT_MIN_CONFIDENCE,
     DataFileError,
     read_gaze_positions,
     read_world_timestamps,

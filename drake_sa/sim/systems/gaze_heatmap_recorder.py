@@ -15,8 +15,8 @@ from pydrake.common.value import Value
 from pydrake.systems.framework import Context, EventStatus, LeafSystem
 from pydrake.systems.sensors import ImageRgba8U
 
+from drake_sa.common.confidence import DEFAULT_MIN_CONFIDENCE
 from drake_sa.gaze.heatmap import render_gaze_overlay
-from drake_sa.trackers.pupil import DEFAULT_MIN_CONFIDENCE
 
 _log = logging.getLogger(__name__)
 
