@@ -1,6 +1,7 @@
 """``drake-sa replay``: score gaze goal models on recorded episodes (numpy only, no Drake).
 
-The scoring itself is :mod:`drake_sa.evaluation.replay`; this module is its command line.
+The scoring itself is :mod:`drake_sa.evaluation.replay` and the fitting
+:mod:`drake_sa.evaluation.fitting`; this module is their command line.
 
 Before any work, the output paths are checked (a file name in a writable folder for --json,
 --per-event and --save-params; a folder that is or can be made for --plots), so a long run
@@ -28,6 +29,7 @@ import numpy as np
 from drake_sa.cli.outputs import check_out_dir, check_out_file
 from drake_sa.common.confidence import DEFAULT_MIN_CONFIDENCE
 from drake_sa.errors import ReplayError
+from drake_sa.evaluation.fitting import cross_validate, fit_baseline, fit_model
 from drake_sa.evaluation.replay import (
     BASELINES,
     DEFAULT_LEADS,
@@ -35,10 +37,7 @@ from drake_sa.evaluation.replay import (
     MODELS,
     PUPIL_WORLD_K,
     Prepared,
-    cross_validate,
     evidence_counts,
-    fit_baseline,
-    fit_model,
     model_params,
     per_event_rows,
     predict,

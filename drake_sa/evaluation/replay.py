@@ -1,16 +1,12 @@
 """Scoring gaze goal models on recorded episodes (:mod:`drake_sa.trackers.episodes`).
 
-Two paths compute the same numbers for the Kalman, HMM and last-frame models:
-
-- :func:`score_episode`, one episode step by step through the live system's own per-frame
-  likelihood (:func:`drake_sa.gaze.likelihood.gaze_log_likelihood`) and filters
-  (:mod:`drake_sa.gaze.filters`) — the reference;
-- the vectorised engine (:func:`prepare`, :func:`predict`), every episode at once, which also
-  runs the attention model (:mod:`drake_sa.gaze.attention`), the baselines
-  (:func:`predict_baseline`: last_gaze_nearest, most_dwelled), maximum-likelihood fits
-  (:func:`fit_model`), leave-one-participant-out cross-validation (:func:`cross_validate`),
-  bootstrap intervals over participants (:func:`bootstrap_means`) and calibration
-  (:func:`reliability`). ``drake-sa replay`` uses it.
+Every episode at once (:func:`prepare`, :func:`predict`): the gaze models of
+:mod:`drake_sa.gaze` — the attention model (:mod:`drake_sa.gaze.attention`), the Kalman and HMM
+filters and the last frame (:mod:`drake_sa.gaze.filters`) on the per-frame likelihood
+(:func:`drake_sa.gaze.likelihood.frame_log_likelihood`), the same functions the live system
+steps — and the baselines (:func:`predict_baseline`: last_gaze_nearest, most_dwelled), scored
+(:func:`query_scores`, :func:`report_for`, calibration by :func:`reliability`). Fitting and
+cross-validation are in :mod:`drake_sa.evaluation.fitting`. ``drake-sa replay`` uses both.
 
 For every event (t, goal, candidates) and lead L, a model's prediction is its distribution after
 the last gaze sample at or before t − L (uniform before the first; the attention model's dwell
@@ -23,35 +19,37 @@ lead 0. Scores per lead: accuracy (argmax; a k-way tie at the top that includes 
 Long episodes: the engine holds (E, T, G) distances (T the longest episode's samples) and walks
 time in chunks, keeping each model's state only at the queries' samples, so a 2,000,000-sample
 episode with a few objects needs ~250 MB; past SEQUENTIAL_MAX_T samples the linear recurrences
-(attention, Kalman) run in blocks side by side, ~2√T Python steps rather than T (equal to the
-stepwise ones to rounding); up to it, the arithmetic is the stepwise one, bit for bit. The HMM
-(its probability floor is not linear) and :func:`score_episode` step through every sample.
+(attention, Kalman) run blocked (:func:`drake_sa.gaze.filters.affine_scan`), ~2√T Python steps
+rather than T (equal to the stepwise ones to rounding); up to it, the arithmetic is the stepwise
+one, bit for bit. The HMM (its probability floor is not linear) steps through every sample.
 :func:`evidence_counts` and :func:`queries_without_gaze` count what carries no evidence
 (``drake-sa replay`` leaves episodes without any out and reports both counts).
-
-Fitting maximises Σ log p_true over the chosen events and all leads with a Nelder–Mead simplex in
-log parameters (numpy): σ and, for ``kalman``, q (τ = √(r/q); r stays fixed, only q/r matters);
-for ``hmm`` the hazard rate (w stays fixed: the update depends on w/σ only); for ``attention`` σ,
-ρ, τ_fast, τ_slow, κ and α.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import logging
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from drake_sa.autonomy.belief import normalize_log
 from drake_sa.common.confidence import DEFAULT_MIN_CONFIDENCE
+from drake_sa.evaluation.statistics import bootstrap_means
 from drake_sa.gaze.attention import AttentionFilter, AttentionParams, AttentionState, default_params
-from drake_sa.gaze.filters import HmmGoalFilter, KalmanGoalFilter, run_filter
-from drake_sa.gaze.likelihood import DEFAULT_SIGMA_DEG, gaze_log_likelihood, sigma_pixels
+from drake_sa.gaze.filters import (
+    HmmGoalFilter,
+    KalmanGoalFilter,
+    affine_scan,
+    hmm_evidence,
+    hmm_step,
+    kalman_distribution,
+    kalman_gains,
+    kalman_means,
+    last_evidence_index,
+)
+from drake_sa.gaze.likelihood import DEFAULT_SIGMA_DEG, frame_log_likelihood, sigma_pixels
 from drake_sa.trackers.episodes import Episode
-
-_log = logging.getLogger(__name__)
 
 DEFAULT_LEADS = (0.0, 0.25, 0.5, 1.0, 2.0)
 
@@ -68,218 +66,9 @@ DEFAULT_SIGMA = {
     "cm": 2.5,
 }
 
-FILTERS = ("kalman", "hmm", "none")
-
-
-@dataclasses.dataclass(frozen=True)
-class LastFrameFilter:
-    """No smoothing: the distribution is the last frame with evidence (uniform before any)."""
-
-    def initial_state(self, num_goals: int) -> np.ndarray:
-        """log 1/G for each goal."""
-        return np.full(num_goals, -math.log(num_goals))
-
-    def step(self, state: np.ndarray, observation: np.ndarray | None, dt: float) -> np.ndarray:
-        """The new frame's log distribution, or the old one for a frame without evidence."""
-        return state if observation is None else np.asarray(observation, dtype=float)
-
-    def distribution(self, state: np.ndarray) -> np.ndarray:
-        """exp of the state."""
-        return np.exp(state)
-
-
-GoalFilter = KalmanGoalFilter | HmmGoalFilter | LastFrameFilter
-
-
-@dataclasses.dataclass(frozen=True)
-class EventScores:
-    """Per event (E,) and lead (L,): credit of the argmax, log p of the goal, 1/candidates and
-    the baseline's credit; arrays (E, L) except chance (E,)."""
-
-    correct: np.ndarray
-    log_p_true: np.ndarray
-    chance: np.ndarray
-    baseline: np.ndarray
-
-
-def make_filter(kind: str, **params: float) -> GoalFilter:
-    """A filter by name with its parameters (None values keep the defaults)."""
-    params = {k: v for k, v in params.items() if v is not None}
-    if kind == "kalman":
-        return KalmanGoalFilter(**params)
-    if kind == "hmm":
-        return HmmGoalFilter(**params)
-    if kind == "none":
-        return LastFrameFilter()
-    raise ValueError(f"unknown filter {kind!r}; expected one of {FILTERS}")
-
-
-def smoothed_distributions(episode: Episode, sigma: float, goal_filter: GoalFilter,
-                           min_confidence: float = DEFAULT_MIN_CONFIDENCE) -> np.ndarray:
-    """The filter's distribution (N, G) over all objects after each gaze sample."""
-    num = episode.gaze_t.size
-    if num == 0:
-        return np.empty((0, len(episode.objects)))
-    positions = episode.positions_at(episode.gaze_t)
-    observations = [gaze_log_likelihood(episode.gaze_xy[k], positions[k], sigma, None,
-                                        float(episode.gaze_confidence[k]),
-                                        min_confidence=min_confidence) for k in range(num)]
-    dts = np.diff(episode.gaze_t, prepend=episode.gaze_t[0])
-    if num > 1:
-        dts[0] = float(np.median(np.diff(episode.gaze_t)))  # the first frame counts as one frame
-    return run_filter(goal_filter, len(episode.objects), observations, dts)
-
-
-def _argmax_credit(p: np.ndarray, true: int) -> float:
-    """1/k if the goal is among the k (near-)equal maxima of p, else 0."""
-    best = np.isclose(p, np.max(p), rtol=1e-9, atol=1e-12)
-    return 1.0 / int(best.sum()) if best[true] else 0.0
-
-
-def score_episode(episode: Episode, sigma: float, goal_filter: GoalFilter,
-                  leads: Sequence[float] = DEFAULT_LEADS,
-                  min_confidence: float = DEFAULT_MIN_CONFIDENCE) -> EventScores:
-    """Scores every event of an episode at every lead time (see the module docstring)."""
-    dists = smoothed_distributions(episode, sigma, goal_filter, min_confidence)
-    confident = np.flatnonzero((episode.gaze_confidence >= min_confidence)
-                               & np.all(np.isfinite(episode.gaze_xy), axis=1))
-    shape = (episode.num_events, len(leads))
-    correct, log_p, base = np.zeros(shape), np.zeros(shape), np.zeros(shape)
-    chance = np.zeros(episode.num_events)
-    for e in range(episode.num_events):
-        cands = episode.candidates(e)
-        true = int(np.flatnonzero(cands == episode.event_object[e])[0])
-        chance[e] = 1.0 / cands.size
-        for j, lead in enumerate(leads):
-            t_q = episode.event_t[e] - lead
-            k = int(np.searchsorted(episode.gaze_t, t_q, side="right")) - 1
-            p = (dists[k, cands] if k >= 0 else np.ones(cands.size))
-            with np.errstate(divide="ignore"):
-                log_p_c = normalize_log(np.log(np.maximum(p, 0.0)))
-            correct[e, j] = _argmax_credit(log_p_c, true)
-            log_p[e, j] = log_p_c[true]
-            base[e, j] = _baseline_credit(episode, confident, t_q, cands, true)
-    return EventScores(correct, log_p, chance, base)
-
-
-def _baseline_credit(episode: Episode, confident: np.ndarray, t_q: float, cands: np.ndarray,
-                     true: int) -> float:
-    """Credit of "the candidate nearest the last confident gaze sample before t_q"."""
-    k = int(np.searchsorted(episode.gaze_t[confident], t_q, side="right")) - 1
-    positions = episode.positions_at(t_q)[0, cands]
-    known = np.all(np.isfinite(positions), axis=1)
-    if k < 0 or not np.any(known):
-        return 1.0 / cands.size
-    d = np.hypot(*(positions - episode.gaze_xy[confident[k]]).T)
-    d[~known] = np.inf
-    return _argmax_credit(-d, true)
-
 
 # ---------------------------------------------------------------------------------------------
-# Aggregation and fitting
-# ---------------------------------------------------------------------------------------------
-
-def _lead_key(lead: float) -> str:
-    return f"{lead:g}"
-
-
-def summarize(scores: Sequence[EventScores], leads: Sequence[float]) -> dict:
-    """The JSON report: events, leads_s, accuracy, mean_log_p_true, chance, baselines (per lead)."""
-    correct = np.concatenate([s.correct for s in scores]).reshape(-1, len(leads))
-    log_p = np.concatenate([s.log_p_true for s in scores]).reshape(-1, len(leads))
-    base = np.concatenate([s.baseline for s in scores]).reshape(-1, len(leads))
-    chance = np.concatenate([s.chance for s in scores])
-    n = int(chance.size)
-
-    def per_lead(values: np.ndarray) -> dict[str, float | None]:
-        return {_lead_key(L): (float(values[:, j].mean()) if n else None)
-                for j, L in enumerate(leads)}
-
-    chance_value = float(chance.mean()) if n else None
-    return {"events": n, "leads_s": [float(L) for L in leads], "accuracy": per_lead(correct),
-            "mean_log_p_true": per_lead(log_p),
-            "chance": {_lead_key(L): chance_value for L in leads},
-            "baselines": {"last_gaze_nearest": per_lead(base)}}
-
-
-def nelder_mead(f: Callable[[np.ndarray], float], x0: np.ndarray, step: float = 0.5,
-                iterations: int = 120, tol: float = 1e-4) -> tuple[np.ndarray, float]:
-    """Minimises f from x0 with the Nelder–Mead simplex (standard coefficients); (x, f(x))."""
-    x0 = np.asarray(x0, dtype=float)
-    simplex = [x0] + [x0 + step * np.eye(x0.size)[i] for i in range(x0.size)]
-    values = [f(x) for x in simplex]
-    for _ in range(iterations):
-        order = np.argsort(values)
-        simplex, values = [simplex[i] for i in order], [values[i] for i in order]
-        if abs(values[-1] - values[0]) <= tol * (1.0 + abs(values[0])):
-            break
-        centroid = np.mean(simplex[:-1], axis=0)
-        reflected = centroid + (centroid - simplex[-1])
-        f_r = f(reflected)
-        if f_r < values[0]:
-            expanded = centroid + 2.0 * (centroid - simplex[-1])
-            f_e = f(expanded)
-            simplex[-1], values[-1] = (expanded, f_e) if f_e < f_r else (reflected, f_r)
-        elif f_r < values[-2]:
-            simplex[-1], values[-1] = reflected, f_r
-        else:
-            contracted = centroid + 0.5 * (simplex[-1] - centroid)
-            f_c = f(contracted)
-            if f_c < values[-1]:
-                simplex[-1], values[-1] = contracted, f_c
-            else:  # shrink toward the best
-                simplex = [simplex[0]] + [simplex[0] + 0.5 * (x - simplex[0]) for x in simplex[1:]]
-                values = [values[0]] + [f(x) for x in simplex[1:]]
-    best = int(np.argmin(values))
-    return simplex[best], float(values[best])
-
-
-def _filter_from_log_params(kind: str, base: GoalFilter, log_params: np.ndarray) -> GoalFilter:
-    if kind == "kalman":  # τ = √(r/q) → q = r/τ²
-        tau = math.exp(log_params[0])
-        return dataclasses.replace(base, q=base.r / tau**2)
-    if kind == "hmm":
-        return dataclasses.replace(base, hazard_rate=math.exp(log_params[0]))
-    return base
-
-
-def _filter_log_params(kind: str, goal_filter: GoalFilter) -> list[float]:
-    if kind == "kalman":
-        return [math.log(goal_filter.time_constant)]
-    if kind == "hmm":
-        return [math.log(max(goal_filter.hazard_rate, 1e-3))]
-    return []
-
-
-def fit(episodes: Sequence[Episode], kind: str, goal_filter: GoalFilter, sigma0: float,
-        leads: Sequence[float], min_confidence: float = DEFAULT_MIN_CONFIDENCE,
-        ) -> tuple[float, GoalFilter, float]:
-    """Maximum-likelihood σ (and filter parameters): (σ, filter, Σ log p_true at the optimum)."""
-
-    def loss(x: np.ndarray) -> float:
-        if np.any(np.abs(x) > 30):
-            return math.inf
-        f = _filter_from_log_params(kind, goal_filter, x[1:])
-        total = sum(float(score_episode(ep, math.exp(x[0]), f, leads, min_confidence)
-                          .log_p_true.sum()) for ep in episodes)
-        return -total
-
-    x0 = np.array([math.log(sigma0)] + _filter_log_params(kind, goal_filter))
-    x, value = nelder_mead(loss, x0)
-    _log.info("fit: sigma %.4g, log-likelihood %.4g", math.exp(x[0]), -value)
-    return math.exp(x[0]), _filter_from_log_params(kind, goal_filter, x[1:]), -value
-
-
-def filter_params(goal_filter: GoalFilter) -> dict[str, float]:
-    """The filter's parameters as a dict (for the report)."""
-    out = {k: v for k, v in dataclasses.asdict(goal_filter).items() if v is not None}
-    if isinstance(goal_filter, KalmanGoalFilter):
-        out["time_constant"] = goal_filter.time_constant
-    return out
-
-
-# ---------------------------------------------------------------------------------------------
-# The vectorised engine: every episode at once (scoring, baselines, fitting, cross-validation)
+# The engine: every episode at once
 # ---------------------------------------------------------------------------------------------
 
 MODELS = ("attention", "kalman", "hmm", "none")
@@ -445,9 +234,9 @@ def queries_without_gaze(prep: Prepared) -> int:
 # query's sample, so its memory beyond Prepared's own arrays does not grow with the longest
 # episode. Up to SEQUENTIAL_MAX_T samples it steps one sample at a time across all episodes (the
 # arithmetic of the step-by-step filters, unchanged); beyond, the linear recurrences (attention's
-# dwell, the Kalman mean and variance) cut each chunk into ~√chunk blocks stepped side by side
-# and joined by their carries, ~2√T Python steps instead of T: the same sums in another order,
-# equal to rounding. The HMM's probability floor is not linear, so it always steps.
+# dwell, the Kalman mean and variance) run blocked (drake_sa.gaze.filters), ~2√T Python steps
+# instead of T: the same sums in another order, equal to rounding. The HMM's probability floor
+# is not linear, so it always steps.
 
 CHUNK_ELEMENTS = 1 << 20
 SEQUENTIAL_MAX_T = 1 << 15
@@ -470,107 +259,11 @@ def _at_queries(prep: Prepared, start: int, stop: int, values: np.ndarray,
     out[rows] = values[prep.q_episode[rows], prep.q_sample[rows] - start]
 
 
-def _block_shape(num_c: int) -> tuple[int, int]:
-    """(blocks, steps per block) for a chunk of num_c samples: both about √num_c."""
-    steps = math.isqrt(max(num_c - 1, 0)) + 1
-    return -(-num_c // steps), steps
 
-
-def _pad_blocks(values: np.ndarray, blocks: int, steps: int, fill: float) -> np.ndarray:
-    """(E, C, ...) → (E, blocks, steps, ...), padded at the end with ``fill``."""
-    pad = [(0, 0), (0, blocks * steps - values.shape[1])] + [(0, 0)] * (values.ndim - 2)
-    padded = np.pad(values, pad, constant_values=fill)
-    return padded.reshape((values.shape[0], blocks, steps) + values.shape[2:])
-
-
-def _affine_recurrence(keep: np.ndarray, add: np.ndarray, x: np.ndarray, blocked: bool,
-                       ) -> tuple[np.ndarray, np.ndarray]:
-    """x_k = x_(k−1)·keep_k + add_k along axis 1, from x (E, G): (every x_k (E, C, G), the
-    last). ``keep`` (E, C) applies to every column of x."""
-    num_e, num_c = keep.shape
-    if not blocked:
-        out = np.empty(add.shape)
-        for k in range(num_c):
-            x = x * keep[:, k, None] + add[:, k]
-            out[:, k] = x
-        return out, x
-    blocks, steps = _block_shape(num_c)
-    keep_b = _pad_blocks(keep, blocks, steps, 1.0)             # padding: the identity step
-    add_b = _pad_blocks(add, blocks, steps, 0.0)
-    local = np.zeros((num_e, blocks) + x.shape[1:])              # each block from 0 ...
-    factor = np.ones((num_e, blocks))                            # ... and what its carry gets
-    local_all, factor_all = np.empty(add_b.shape), np.empty(keep_b.shape)
-    for k in range(steps):
-        local = local * keep_b[:, :, k, None] + add_b[:, :, k]
-        factor = factor * keep_b[:, :, k]
-        local_all[:, :, k], factor_all[:, :, k] = local, factor
-    carries = np.empty_like(local)
-    for b in range(blocks):
-        carries[:, b] = x
-        x = x * factor[:, b, None] + local[:, b]
-    full = factor_all[..., None] * carries[:, :, None] + local_all
-    return full.reshape((num_e, blocks * steps) + x.shape[1:])[:, :num_c], x
-
-
-def _frame_log_likelihood(dist: np.ndarray, exists: np.ndarray, sigma: np.ndarray) -> np.ndarray:
-    """(E, C, G) normalised −d/σ over each episode's objects (unknown: the least likely known,
-    as gaze_log_likelihood's least_visible); −inf on padding objects."""
-    u = -dist / sigma[:, None, None]
-    known = np.isfinite(u)
-    stand_in = np.min(np.where(known, u, np.inf), axis=-1, keepdims=True)
-    u = np.where(known, u, np.where(np.isfinite(stand_in), stand_in, 0.0))
-    u = np.where(exists[:, None, :], u, -np.inf)
-    peak = np.max(u, axis=-1, keepdims=True)
-    return u - peak - np.log(np.sum(np.exp(u - peak), axis=-1, keepdims=True))
-
-
-def _kalman_gains(prep: Prepared, f: KalmanGoalFilter, start: int, stop: int, var: np.ndarray,
-                  blocked: bool) -> tuple[np.ndarray, np.ndarray]:
-    """The Kalman gains (E, C) of a chunk and the variance after it, from ``var`` (E,).
-
-    The variance does not depend on the objects: per sample v ← v + q·dt, then with evidence
-    v ← v·R/(v + R), R = r/dt, a Möbius map. Blocked, each block's maps are composed (2×2
-    matrices, rescaled as they go) to carry the variance to the next block's start; each block
-    then steps from its own start with the stepwise formulas.
-    """
-    dt, ok = prep.dt[:, start:stop], prep.ok[:, start:stop]
-    num_e, num_c = dt.shape
-    if not blocked:
-        gains = np.empty((num_e, num_c))
-        for k in range(num_c):
-            var = var + f.q * dt[:, k]
-            update = ok[:, k] & (dt[:, k] > 0.0)
-            gains[:, k] = np.where(update, var / (var + f.r / np.where(dt[:, k] > 0.0, dt[:, k],
-                                                                         1.0)), 0.0)
-            var = (1.0 - gains[:, k]) * var
-        return gains, var
-    blocks, steps = _block_shape(num_c)
-    dt_b, ok_b = _pad_blocks(dt, blocks, steps, 0.0), _pad_blocks(ok, blocks, steps, False)
-    m = np.broadcast_to(np.eye(2), (num_e, blocks, 2, 2)).copy()
-    for k in range(steps):
-        h = dt_b[:, :, k]
-        update = ok_b[:, :, k] & (h > 0.0)
-        r = f.r / np.where(h > 0.0, h, 1.0)
-        step = np.zeros((num_e, blocks, 2, 2))        # [[1, q·dt], [0, 1]], then the update
-        step[..., 0, 0] = np.where(update, r, 1.0)
-        step[..., 0, 1] = np.where(update, r, 1.0) * f.q * h
-        step[..., 1, 0] = np.where(update, 1.0, 0.0)
-        step[..., 1, 1] = np.where(update, f.q * h + r, 1.0)
-        m = step @ m
-        m = m / np.max(np.abs(m), axis=(-2, -1), keepdims=True)
-    starts = np.empty((num_e, blocks))
-    for b in range(blocks):
-        starts[:, b] = var
-        var = (m[:, b, 0, 0] * var + m[:, b, 0, 1]) / (m[:, b, 1, 0] * var + m[:, b, 1, 1])
-    v = starts
-    gains = np.empty((num_e, blocks, steps))
-    for k in range(steps):
-        h = dt_b[:, :, k]
-        v = v + f.q * h
-        update = ok_b[:, :, k] & (h > 0.0)
-        gains[:, :, k] = np.where(update, v / (v + f.r / np.where(h > 0.0, h, 1.0)), 0.0)
-        v = (1.0 - gains[:, :, k]) * v
-    return gains.reshape(num_e, -1)[:, :num_c], var
+def _frames(prep: Prepared, start: int, stop: int, sigma: np.ndarray) -> np.ndarray:
+    """The frames' normalised log-likelihood (E, C, G) of a chunk (−inf on padding objects)."""
+    return frame_log_likelihood(prep.dist[:, start:stop], sigma[:, None, None],
+                                prep.exists[:, None, :])
 
 
 def _run_kalman(prep: Prepared, sigma: np.ndarray, f: KalmanGoalFilter) -> np.ndarray:
@@ -583,69 +276,44 @@ def _run_kalman(prep: Prepared, sigma: np.ndarray, f: KalmanGoalFilter) -> np.nd
     at = np.empty(prep.candidates.shape)
     blocked = _blocked(prep)
     for start, stop in _chunks(prep):
-        y = np.exp(_frame_log_likelihood(prep.dist[:, start:stop], prep.exists, sigma))
-        gains, var = _kalman_gains(prep, f, start, stop, var, blocked)
-        if blocked:
-            means, mean = _affine_recurrence(1.0 - gains, gains[..., None] * y, mean, True)
-        else:
-            means = np.empty(y.shape)
-            for k in range(y.shape[1]):
-                mean = mean + gains[:, k, None] * (y[:, k] - mean)
-                means[:, k] = mean
+        y = np.exp(_frames(prep, start, stop, sigma))
+        gains, var = kalman_gains(prep.dt[:, start:stop], prep.ok[:, start:stop], var, f.q, f.r,
+                                  blocked)
+        means, mean = kalman_means(gains, y, mean, blocked)
         _at_queries(prep, start, stop, means, at)
-    clipped = np.where(prep.exists[prep.q_episode], np.maximum(at, f.epsilon), 0.0)
-    return clipped / clipped.sum(axis=1, keepdims=True)
+    return kalman_distribution(at, f.epsilon, prep.exists[prep.q_episode])
 
 
 def _run_hmm(prep: Prepared, sigma: np.ndarray, f: HmmGoalFilter) -> np.ndarray:
     """HmmGoalFilter over every episode at once, one sample at a time (its floor is not linear):
     the distribution (Q, G) at each query's sample. What does not depend on the belief (the
-    forgetting, the evidence) is computed per chunk; the steps keep the filter's arithmetic."""
+    forgetting, the evidence) is computed per chunk; the steps are the filter's own."""
     count = prep.exists.sum(axis=1, keepdims=True)
     b = prep.exists / count
     at = np.empty(prep.candidates.shape)
+    # Without padding objects the masks select everything: skipping them changes nothing
+    exists = None if np.all(prep.exists) else prep.exists
     for start, stop in _chunks(prep):
-        log_lik = _frame_log_likelihood(prep.dist[:, start:stop], prep.exists, sigma)
-        dt, ok = prep.dt[:, start:stop], prep.ok[:, start:stop]
+        dt = prep.dt[:, start:stop]
         keep = np.exp(-f.hazard_rate * dt)[..., None]
         reset = (1.0 - keep) * prep.exists[:, None] / count[:, None]
-        exponent = f.likelihood_weight * dt
-        evidence = np.where(ok & (exponent > 0.0), exponent, 0.0)[..., None] * np.where(
-            prep.exists[:, None], log_lik, 0.0)
-        del log_lik
+        evidence = hmm_evidence(_frames(prep, start, stop, sigma), dt, f.likelihood_weight,
+                                prep.ok[:, start:stop], prep.exists[:, None])
         out = np.empty(evidence.shape)
-        # Without padding objects the masks select everything: skipping them changes nothing
-        padded, share, even = not np.all(prep.exists), 1.0 - count * f.floor, 1.0 / count
-        with np.errstate(divide="ignore", invalid="ignore"):
-            for k in range(evidence.shape[1]):
-                b = keep[:, k] * b + reset[:, k]
-                log_b = np.log(b) + evidence[:, k]
-                if padded:
-                    log_b = np.where(prep.exists, log_b, -np.inf)
-                b = np.exp(log_b - log_b.max(axis=1, keepdims=True))
-                b = b / b.sum(axis=1, keepdims=True)
-                if f.floor > 0.0:
-                    above = np.maximum(b - f.floor, 0.0)
-                    if padded:
-                        above = np.where(prep.exists, above, 0.0)
-                    total = above.sum(axis=1, keepdims=True)
-                    b = np.where(total > 0.0, f.floor + share * above / total, even)
-                    if padded:
-                        b = np.where(prep.exists, b, 0.0)
-                out[:, k] = b
+        for k in range(evidence.shape[1]):
+            b = hmm_step(b, keep[:, k], reset[:, k], evidence[:, k], f.floor, exists)
+            out[:, k] = b
         _at_queries(prep, start, stop, out, at)
     return at
 
 
 def _run_last_frame(prep: Prepared, sigma: np.ndarray) -> np.ndarray:
-    """The last frame with evidence (uniform before any) at each query's sample (Q, G): a
-    running maximum of the evidence samples' indices, no stepping."""
-    num_t = prep.dist.shape[1]
-    last_ok = np.maximum.accumulate(np.where(prep.ok, np.arange(num_t), -1), axis=1)
+    """The last frame with evidence (uniform before any) at each query's sample (Q, G), no
+    stepping."""
     e = prep.q_episode
-    frame = last_ok[e, np.maximum(prep.q_sample, 0)]
-    log_lik = _frame_log_likelihood(prep.dist[e, np.maximum(frame, 0)][:, None],
-                                    prep.exists[e], sigma[e])[:, 0]
+    frame = last_evidence_index(prep.ok)[e, np.maximum(prep.q_sample, 0)]
+    log_lik = frame_log_likelihood(prep.dist[e, np.maximum(frame, 0)], sigma[e, None],
+                                   prep.exists[e])
     uniform = prep.exists[e] / prep.exists[e].sum(axis=1, keepdims=True)
     return np.where((frame >= 0)[:, None], np.exp(log_lik), uniform)
 
@@ -662,12 +330,10 @@ def _run_attention(prep: Prepared, params: AttentionParams, sigma: np.ndarray) -
         dt = prep.dt[:, start:stop]
         scaled = prep.dist[:, start:stop] / sigma[:, None, None]
         weighted = filt.weighted_votes(scaled, dt, prep.ok[:, start:stop])   # the chunk's votes
-        fasts, fast_end = _affine_recurrence(np.exp(-dt / p.tau_fast_s), weighted, state.fast,
-                                             blocked)
+        fasts, fast_end = affine_scan(np.exp(-dt / p.tau_fast_s), weighted, state.fast, blocked)
         _at_queries(prep, start, stop, fasts, fast)
         del fasts
-        slows, slow_end = _affine_recurrence(np.exp(-dt / p.tau_slow_s), weighted, state.slow,
-                                             blocked)
+        slows, slow_end = affine_scan(np.exp(-dt / p.tau_slow_s), weighted, state.slow, blocked)
         _at_queries(prep, start, stop, slows, slow)
         state = AttentionState(fast_end, slow_end)
     none = (prep.q_sample < 0)[:, None]
@@ -742,7 +408,7 @@ def query_scores(prep: Prepared, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]
         return credit.astype(float), np.log(p[rows, prep.true])
 
 
-# Parameters and fitting ----------------------------------------------------------------------
+# Parameters -------------------------------------------------------------------------------
 
 def model_params(model: str, units: str = "cm") -> dict[str, float | str]:
     """A model's starting parameters: attention, the package's fitted ones (σ in cm, scaled to
@@ -766,92 +432,9 @@ def model_params(model: str, units: str = "cm") -> dict[str, float | str]:
     return out
 
 
-#: The parameters each model's fit moves (in logs); the others stay as given.
-FIT_KEYS = {"attention": ("sigma", "elsewhere_ratio", "tau_fast_s", "tau_slow_s", "kappa_slow",
-                          "alpha_s"),
-            "kalman": ("sigma", "q"), "hmm": ("sigma", "hazard_rate"), "none": ("sigma",)}
 
 
-def fit_model(prep: Prepared, model: str, start: Mapping, train: np.ndarray | None = None,
-              iterations: int = 300, step: float = 0.3) -> tuple[dict, float]:
-    """Maximum likelihood: the parameters maximising Σ log p_true over the ``train`` queries
-    (bool (Q,), default all), by Nelder–Mead in log parameters from ``start``; (params, Σ)."""
-    train = np.ones(prep.num_queries, dtype=bool) if train is None else train
-    keys = FIT_KEYS[model]
-
-    def unpack(x: np.ndarray) -> dict:
-        return {**start, **{k: math.exp(v) for k, v in zip(keys, x)}}
-
-    def loss(x: np.ndarray) -> float:
-        if np.any(np.abs(x) > 30):
-            return math.inf
-        _, log_p = query_scores(prep, predict(prep, model, unpack(x)))
-        value = -float(np.sum(log_p[train]))
-        return value if np.isfinite(value) else math.inf
-
-    x, value = nelder_mead(loss, np.log([float(start[k]) for k in keys]), step=step,
-                           iterations=iterations, tol=1e-6)
-    return unpack(x), -value
-
-
-def fit_baseline(prep: Prepared, name: str, train: np.ndarray | None = None) -> float:
-    """The baseline's calibration parameter maximising Σ log p_true over ``train`` (a grid)."""
-    train = np.ones(prep.num_queries, dtype=bool) if train is None else train
-    grid = NEAREST_SCALES if name == "last_gaze_nearest" else DWELL_PRIORS_S
-    totals = [float(np.sum(query_scores(prep, predict_baseline(prep, name, s))[1][train]))
-              for s in grid]
-    return float(grid[int(np.argmax(totals))])
-
-
-# Cross-validation, intervals, calibration ----------------------------------------------------
-
-def participant_folds(prep: Prepared) -> list[tuple[str, np.ndarray]]:
-    """Leave one participant out: per participant (sorted), the mask (Q,) of its queries."""
-    ids = np.array(prep.participants)[prep.q_episode]
-    return [(pid, ids == pid) for pid in sorted(set(prep.participants))]
-
-
-def cross_validate(prep: Prepared, model: str, start: Mapping, iterations: int = 300,
-                   step: float = 0.3) -> tuple[dict[str, np.ndarray], list[dict]]:
-    """Leave-one-participant-out predictions (Q, G) of the model and of each baseline, each fold
-    fitted on the other participants from ``start`` (Nelder–Mead's first step ``step`` in log
-    parameters; small when ``start`` is already a fit on all of them); and per fold
-    {participant, model params, baseline params}."""
-    out = {name: np.zeros(prep.candidates.shape) for name in (model,) + BASELINES}
-    folds = []
-    for pid, test in participant_folds(prep):
-        params, _ = fit_model(prep, model, start, ~test, iterations, step)
-        out[model][test] = predict(prep, model, params)[test]
-        record = {"participant": pid, "params": params}
-        for name in BASELINES:
-            scale = fit_baseline(prep, name, ~test)
-            out[name][test] = predict_baseline(prep, name, scale)[test]
-            record[name] = scale
-        folds.append(record)
-        _log.info("fold %s: %s", pid, ", ".join(f"{k} {v:.4g}" for k, v in params.items()
-                                                 if isinstance(v, float)))
-    return out, folds
-
-
-def bootstrap_means(values: np.ndarray, groups: np.ndarray, draws: int = 2000, seed: int = 0,
-                    level: float = 0.95) -> tuple[float, float, float]:
-    """(mean, lower, upper): the pooled mean of ``values`` (n,) and its percentile interval when
-    whole groups (participants) are resampled with replacement. One group: the interval is NaN."""
-    values = np.asarray(values, dtype=float)
-    ids, index = np.unique(groups, return_inverse=True)
-    sums = np.bincount(index, weights=values, minlength=ids.size)
-    counts = np.bincount(index, minlength=ids.size).astype(float)
-    mean = float(sums.sum() / counts.sum())
-    if ids.size < 2:
-        return mean, math.nan, math.nan
-    rng = np.random.default_rng(seed)
-    picks = rng.integers(ids.size, size=(draws, ids.size))
-    weight = np.stack([np.bincount(row, minlength=ids.size) for row in picks])
-    with np.errstate(invalid="ignore", divide="ignore"):
-        stats = (weight @ sums) / (weight @ counts)
-    lo, hi = np.nanpercentile(stats, [50 * (1 - level), 50 * (1 + level)])
-    return mean, float(lo), float(hi)
-
+# Calibration and reports ---------------------------------------------------------------------
 
 def reliability(p: np.ndarray, credit: np.ndarray, bins: int = 10,
                 ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
@@ -866,6 +449,10 @@ def reliability(p: np.ndarray, credit: np.ndarray, bins: int = 10,
     gap = np.where(counts > 0, np.abs(accuracy - confidence), 0.0)
     ece = float(np.sum(counts * gap) / max(counts.sum(), 1.0))
     return ece, confidence, accuracy, counts
+
+
+def _lead_key(lead: float) -> str:
+    return f"{lead:g}"
 
 
 def report_for(prep: Prepared, predictions: Mapping[str, np.ndarray], draws: int = 2000,

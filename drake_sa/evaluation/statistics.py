@@ -1,8 +1,10 @@
-"""The study's statistics (pure numpy): summaries per condition and paired bootstrap intervals.
+"""The statistics of the study and of replay (pure numpy): summaries per condition, paired and
+grouped bootstrap intervals.
 
 Every (user, scene) pair runs under every condition, so a condition is compared with the
 reference by the per-pair differences, and their uncertainty by resampling pairs (the percentile
-bootstrap, Efron & Tibshirani 1993).
+bootstrap, Efron & Tibshirani 1993, :func:`bootstrap_interval`). Replay's events come in groups
+(a participant's), so their intervals resample whole groups (:func:`bootstrap_means`).
 """
 
 from __future__ import annotations
@@ -53,6 +55,26 @@ def bootstrap_interval(values: np.ndarray, rng: np.random.Generator,
     tail = 50.0 * (1.0 - level)
     low, high = np.percentile(resampled, [tail, 100.0 - tail])
     return Interval(float(statistic(values)), float(low), float(high), int(values.size))
+
+
+def bootstrap_means(values: np.ndarray, groups: np.ndarray, draws: int = 2000, seed: int = 0,
+                    level: float = 0.95) -> tuple[float, float, float]:
+    """(mean, lower, upper): the pooled mean of ``values`` (n,) and its percentile interval when
+    whole groups (participants) are resampled with replacement. One group: the interval is NaN."""
+    values = np.asarray(values, dtype=float)
+    ids, index = np.unique(groups, return_inverse=True)
+    sums = np.bincount(index, weights=values, minlength=ids.size)
+    counts = np.bincount(index, minlength=ids.size).astype(float)
+    mean = float(sums.sum() / counts.sum())
+    if ids.size < 2:
+        return mean, math.nan, math.nan
+    rng = np.random.default_rng(seed)
+    picks = rng.integers(ids.size, size=(draws, ids.size))
+    weight = np.stack([np.bincount(row, minlength=ids.size) for row in picks])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        stats = (weight @ sums) / (weight @ counts)
+    lo, hi = np.nanpercentile(stats, [50 * (1 - level), 50 * (1 + level)])
+    return mean, float(lo), float(hi)
 
 
 def describe(values: Sequence[float]) -> dict:

@@ -8,12 +8,22 @@ smooths them "with a smoothing function like a Kalman filter" (Admoni & Srinivas
 - :class:`HmmGoalFilter`: a discrete Bayes (HMM forward) filter over the goal, with a goal-switch
   hazard as its transition model and a tempered frame likelihood as its observation model.
 
-Both are a frozen dataclass of parameters with pure methods ``initial_state(G)``,
+- :class:`LastFrameFilter`: no smoothing, the last frame with evidence (the reference the
+  others are scored against).
+
+Each is a frozen dataclass of parameters with pure methods ``initial_state(G)``,
 ``step(state, observation, dt) -> state`` and ``distribution(state) -> (G,)``. The observation is
 the (G,) normalised log distribution returned by :func:`drake_sa.gaze.likelihood.gaze_log_likelihood`,
 or ``None`` for a frame without evidence (prediction only). All parameters are explicit fields, so a
 fit can optimise them, and every rate is per second, so that to first order the result does not
 depend on the frame rate. The default values are our choices: the paper gives none.
+
+The arithmetic of a step is in small functions vectorised over leading batch axes
+(:func:`kalman_gain_step`, :func:`kalman_mean_step`, :func:`kalman_distribution`,
+:func:`hmm_step`), so that a live system stepping one frame and the replay of a recorded episode,
+all its samples and episodes at once, run the same formulas. For a whole time axis the linear
+recurrences also come blocked (:func:`affine_scan`, :func:`kalman_gains`): ~2√T Python steps
+instead of T, the same sums in another order (equal to rounding).
 """
 
 from __future__ import annotations
@@ -24,7 +34,6 @@ from typing import Sequence
 
 import numpy as np
 
-from drake_sa.autonomy.belief import cap_and_floor, normalize_log, switch_hazard
 from drake_sa.common.modes import Mode
 
 
@@ -38,6 +47,8 @@ class FilterKind(Mode):
     #: Soft dwell votes forgotten at two time scales (:mod:`drake_sa.gaze.attention`), fitted on
     #: real people's grasps.
     ATTENTION = "attention"
+    #: No smoothing: the last frame with evidence (:class:`LastFrameFilter`).
+    LAST_FRAME = "last_frame"
 
 
 def _check_dt(dt: float) -> None:
@@ -120,23 +131,105 @@ class KalmanGoalFilter:
     def step(self, state: KalmanState, observation: np.ndarray | None, dt: float) -> KalmanState:
         """Predict over dt (P ← P + q·dt), then update with y = exp(observation) unless it is None."""
         _check_dt(dt)
-        variance = state.variance + self.q * dt
         mean = state.mean
-        if observation is not None:
-            y = np.exp(_check_observation(observation, mean.size))
-            if dt > 0.0:  # R = r/dt is infinite at dt = 0: no update
-                gain = variance / (variance + self.r / dt)
-                mean = mean + gain * (y - mean)
-                variance = (1.0 - gain) * variance
-        return KalmanState(np.array(mean, dtype=float), np.array(variance, dtype=float))
+        y = mean if observation is None else np.exp(_check_observation(observation, mean.size))
+        gain, variance = kalman_gain_step(state.variance, dt, observation is not None, self.q,
+                                          self.r)
+        return KalmanState(np.array(kalman_mean_step(mean, gain, y), dtype=float),
+                           np.array(variance, dtype=float))
 
     def distribution(self, state: KalmanState) -> np.ndarray:
         """p(g | η0→t) = max(m, ε) / Σ max(m, ε)."""
-        clipped = np.maximum(state.mean, self.epsilon)
-        total = np.sum(clipped)
-        if not total > 0.0:  # only with ε = 0 and every mean ≤ 0
-            return np.full(state.mean.size, 1.0 / state.mean.size)
-        return clipped / total
+        return kalman_distribution(state.mean, self.epsilon)
+
+
+def kalman_gain_step(variance: np.ndarray, dt: np.ndarray | float, evidence: np.ndarray | bool,
+                     q: float, r: float) -> tuple[np.ndarray, np.ndarray]:
+    """One step of the variance, (gain, variance after), elementwise over any shape.
+
+    Predict P ← P + q·dt; with evidence (and dt > 0: R = r/dt is infinite at dt = 0) the gain is
+    k = P/(P + R) and P ← (1 − k)·P; without, k = 0, so the same formulas leave P predicted only.
+    """
+    variance = variance + q * dt
+    dt = np.asarray(dt, dtype=float)
+    update = np.asarray(evidence) & (dt > 0.0)
+    gain = np.where(update, variance / (variance + r / np.where(dt > 0.0, dt, 1.0)), 0.0)
+    return gain, (1.0 - gain) * variance
+
+
+def kalman_mean_step(mean: np.ndarray, gain: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """m ← m + k·(y − m) (..., G); ``gain`` broadcasts against the means (a gain of 0 keeps m)."""
+    return mean + gain * (y - mean)
+
+
+def kalman_distribution(mean: np.ndarray, epsilon: float, exists: np.ndarray | None = None,
+                        ) -> np.ndarray:
+    """p (..., G) = max(m, ε)/Σ max(m, ε) over the goals that exist (``exists``, default all; 0
+    elsewhere); uniform over them where the sum is not positive (only with ε = 0)."""
+    clipped = np.maximum(mean, epsilon)
+    chosen = np.ones(clipped.shape, dtype=bool) if exists is None else np.broadcast_to(
+        exists, clipped.shape)
+    clipped = clipped if exists is None else np.where(chosen, clipped, 0.0)
+    total = clipped.sum(axis=-1, keepdims=True)
+    uniform = chosen / chosen.sum(axis=-1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(total > 0.0, clipped / total, uniform)
+
+
+def kalman_gains(dt: np.ndarray, evidence: np.ndarray, variance: np.ndarray, q: float, r: float,
+                 blocked: bool) -> tuple[np.ndarray, np.ndarray]:
+    """The Kalman gains (B, T) along a time axis and the variance after it, from ``variance`` (B,).
+
+    The variance does not depend on the observations, only on dt and which samples are evidence,
+    so a whole axis is computed before the means. Stepwise, :func:`kalman_gain_step` per sample.
+    Blocked, each sample is a Möbius map of the variance, v ← v·R/(v + R) after the predict; each
+    block's maps are composed (2×2 matrices, rescaled as they go) to carry the variance to the
+    next block's start, and each block then steps from its own start with the stepwise formulas.
+    """
+    num_b, num_t = dt.shape
+    if not blocked:
+        gains = np.empty((num_b, num_t))
+        for k in range(num_t):
+            gains[:, k], variance = kalman_gain_step(variance, dt[:, k], evidence[:, k], q, r)
+        return gains, variance
+    blocks, steps = _block_shape(num_t)
+    dt_b = _pad_blocks(dt, blocks, steps, 0.0)
+    ok_b = _pad_blocks(evidence, blocks, steps, False)
+    m = np.broadcast_to(np.eye(2), (num_b, blocks, 2, 2)).copy()
+    for k in range(steps):
+        h = dt_b[:, :, k]
+        update = ok_b[:, :, k] & (h > 0.0)
+        noise = r / np.where(h > 0.0, h, 1.0)
+        step = np.zeros((num_b, blocks, 2, 2))        # [[1, q·dt], [0, 1]], then the update
+        step[..., 0, 0] = np.where(update, noise, 1.0)
+        step[..., 0, 1] = np.where(update, noise, 1.0) * q * h
+        step[..., 1, 0] = np.where(update, 1.0, 0.0)
+        step[..., 1, 1] = np.where(update, q * h + noise, 1.0)
+        m = step @ m
+        m = m / np.max(np.abs(m), axis=(-2, -1), keepdims=True)
+    starts = np.empty((num_b, blocks))
+    for b in range(blocks):
+        starts[:, b] = variance
+        variance = ((m[:, b, 0, 0] * variance + m[:, b, 0, 1])
+                    / (m[:, b, 1, 0] * variance + m[:, b, 1, 1]))
+    v = starts
+    gains = np.empty((num_b, blocks, steps))
+    for k in range(steps):
+        gains[:, :, k], v = kalman_gain_step(v, dt_b[:, :, k], ok_b[:, :, k], q, r)
+    return gains.reshape(num_b, -1)[:, :num_t], variance
+
+
+def kalman_means(gains: np.ndarray, y: np.ndarray, mean: np.ndarray, blocked: bool,
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """The means (B, T, G) after each sample from ``mean`` (B, G), given the gains (B, T) and the
+    frames' probabilities y (B, T, G); and the last. Blocked: m ← (1 − k)·m + k·y is affine."""
+    if blocked:
+        return affine_scan(1.0 - gains, gains[..., None] * y, mean, True)
+    means = np.empty(y.shape)
+    for k in range(y.shape[1]):
+        mean = kalman_mean_step(mean, gains[:, k, None], y[:, k])
+        means[:, k] = mean
+    return means, mean
 
 
 # ---------------------------------------------------------------------------------------------
@@ -194,25 +287,147 @@ class HmmGoalFilter:
     def step(self, state: np.ndarray, observation: np.ndarray | None, dt: float) -> np.ndarray:
         """Predict with the switch hazard over dt, then update with exponent w·dt unless None."""
         _check_dt(dt)
-        b = switch_hazard(np.asarray(state, dtype=float), self.hazard_rate, dt)
-        if observation is not None:
-            log_lik = _check_observation(observation, b.size)
-            exponent = self.likelihood_weight * dt
-            if exponent > 0.0:
-                with np.errstate(divide="ignore"):  # a zero entry of b is log 0 = −inf, kept as such
-                    b = np.exp(normalize_log(np.log(b) + exponent * log_lik))
-        return cap_and_floor(b, cap=1.0, floor=self.floor)
+        b = np.asarray(state, dtype=float)
+        if not self.floor <= 1.0 / b.size:
+            raise ValueError(f"floor must be in [0, 1/G] = [0, {1.0 / b.size}], got {self.floor}")
+        keep = math.exp(-self.hazard_rate * dt)
+        evidence = 0.0
+        if observation is not None and self.likelihood_weight * dt > 0.0:
+            evidence = hmm_evidence(_check_observation(observation, b.size), dt,
+                                    self.likelihood_weight)
+        return hmm_step(b, keep, (1.0 - keep) / b.size, evidence, self.floor)
 
     def distribution(self, state: np.ndarray) -> np.ndarray:
         """p(g | η0→t) = b (the state is the belief)."""
         return np.array(state, dtype=float)
 
 
+def hmm_evidence(log_lik: np.ndarray, dt: np.ndarray | float, likelihood_weight: float,
+                 usable: np.ndarray | bool = True, exists: np.ndarray | None = None,
+                 ) -> np.ndarray:
+    """The tempered log-likelihood w·dt·ℓ (..., G) of frames ℓ (..., G) of duration dt (...,):
+    0 for a frame that is not evidence (``usable`` (...,) False, or w·dt = 0) and for a goal
+    that does not exist (``exists``, default all), whose ℓ is −inf."""
+    exponent = likelihood_weight * np.asarray(dt, dtype=float)
+    weight = np.where(np.asarray(usable) & (exponent > 0.0), exponent, 0.0)
+    return weight[..., None] * (log_lik if exists is None else np.where(exists, log_lik, 0.0))
+
+
+def hmm_step(belief: np.ndarray, keep: np.ndarray | float, reset: np.ndarray | float,
+             evidence: np.ndarray | float, floor: float, exists: np.ndarray | None = None,
+             ) -> np.ndarray:
+    """One HMM step on beliefs (..., G): the switch hazard b ← keep·b + reset (keep = e^(−λ·dt),
+    reset = (1 − keep)/G), the tempered evidence b ← normalise(b·e^evidence) (0: none), then
+    the floor b ← floor + (1 − G·floor)·(b − floor)₊/Σ(b − floor)₊ (uniform if nothing is above
+    it). Goals that do not exist (``exists`` False, default none) stay at 0 and are not counted
+    in G. A zero belief is log 0 = −inf, kept as such."""
+    b = keep * belief + reset
+    with np.errstate(divide="ignore", invalid="ignore"):
+        log_b = np.log(b) + evidence
+        if exists is not None:
+            log_b = np.where(exists, log_b, -np.inf)
+        b = np.exp(log_b - log_b.max(axis=-1, keepdims=True))
+        b = b / b.sum(axis=-1, keepdims=True)
+        if floor > 0.0:
+            count = b.shape[-1] if exists is None else exists.sum(axis=-1, keepdims=True)
+            above = np.maximum(b - floor, 0.0)
+            if exists is not None:
+                above = np.where(exists, above, 0.0)
+            total = above.sum(axis=-1, keepdims=True)
+            b = np.where(total > 0.0, floor + (1.0 - count * floor) * above / total, 1.0 / count)
+            if exists is not None:
+                b = np.where(exists, b, 0.0)
+    return b
+
+
+# ---------------------------------------------------------------------------------------------
+# No smoothing
+# ---------------------------------------------------------------------------------------------
+
+@dataclasses.dataclass(frozen=True)
+class LastFrameFilter:
+    """The distribution of the last frame with evidence (uniform before any): what a filter's
+    smoothing is measured against. The state is that frame's log distribution."""
+
+    def initial_state(self, num_goals: int) -> np.ndarray:
+        """log 1/G for each goal."""
+        return np.full(num_goals, -math.log(num_goals))
+
+    def step(self, state: np.ndarray, observation: np.ndarray | None, dt: float) -> np.ndarray:
+        """The new frame's log distribution, or the old one for a frame without evidence."""
+        _check_dt(dt)
+        if observation is None:
+            return np.array(state, dtype=float)
+        return _check_observation(observation, np.size(state)).copy()
+
+    def distribution(self, state: np.ndarray) -> np.ndarray:
+        """exp of the state."""
+        return np.exp(state)
+
+
+def last_evidence_index(evidence: np.ndarray) -> np.ndarray:
+    """Per sample (..., T), the index of the last sample at or before it that is evidence
+    (``evidence`` (..., T) bool), −1 before the first: the last-frame filter without stepping."""
+    index = np.arange(evidence.shape[-1])
+    return np.maximum.accumulate(np.where(evidence, index, -1), axis=-1)
+
+
+# ---------------------------------------------------------------------------------------------
+# Linear recurrences along a time axis
+# ---------------------------------------------------------------------------------------------
+
+def _block_shape(num_t: int) -> tuple[int, int]:
+    """(blocks, steps per block) for num_t samples: both about √num_t."""
+    steps = math.isqrt(max(num_t - 1, 0)) + 1
+    return -(-num_t // steps), steps
+
+
+def _pad_blocks(values: np.ndarray, blocks: int, steps: int, fill: float) -> np.ndarray:
+    """(B, T, ...) → (B, blocks, steps, ...), padded at the end with ``fill``."""
+    pad = [(0, 0), (0, blocks * steps - values.shape[1])] + [(0, 0)] * (values.ndim - 2)
+    padded = np.pad(values, pad, constant_values=fill)
+    return padded.reshape((values.shape[0], blocks, steps) + values.shape[2:])
+
+
+def affine_scan(keep: np.ndarray, add: np.ndarray, x: np.ndarray, blocked: bool,
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """x_k = x_(k−1)·keep_k + add_k along axis 1, from x (B, G): (every x_k (B, T, G), the last).
+
+    ``keep`` (B, T) applies to every column of x. Stepwise, one sample at a time; blocked, the
+    axis is cut into ~√T blocks stepped side by side from 0, each carrying the product of its
+    keeps, and joined by their carries: ~2√T Python steps instead of T, the same sums in another
+    order.
+    """
+    num_b, num_t = keep.shape
+    if not blocked:
+        out = np.empty(add.shape)
+        for k in range(num_t):
+            x = x * keep[:, k, None] + add[:, k]
+            out[:, k] = x
+        return out, x
+    blocks, steps = _block_shape(num_t)
+    keep_b = _pad_blocks(keep, blocks, steps, 1.0)             # padding: the identity step
+    add_b = _pad_blocks(add, blocks, steps, 0.0)
+    local = np.zeros((num_b, blocks) + x.shape[1:])              # each block from 0 ...
+    factor = np.ones((num_b, blocks))                            # ... and what its carry gets
+    local_all, factor_all = np.empty(add_b.shape), np.empty(keep_b.shape)
+    for k in range(steps):
+        local = local * keep_b[:, :, k, None] + add_b[:, :, k]
+        factor = factor * keep_b[:, :, k]
+        local_all[:, :, k], factor_all[:, :, k] = local, factor
+    carries = np.empty_like(local)
+    for b in range(blocks):
+        carries[:, b] = x
+        x = x * factor[:, b, None] + local[:, b]
+    full = factor_all[..., None] * carries[:, :, None] + local_all
+    return full.reshape((num_b, blocks * steps) + x.shape[1:])[:, :num_t], x
+
+
 # ---------------------------------------------------------------------------------------------
 # Running a filter over a sequence
 # ---------------------------------------------------------------------------------------------
 
-def run_filter(goal_filter: KalmanGoalFilter | HmmGoalFilter, num_goals: int,
+def run_filter(goal_filter: KalmanGoalFilter | HmmGoalFilter | LastFrameFilter, num_goals: int,
                observations: Sequence[np.ndarray | None], dts: float | Sequence[float]) -> np.ndarray:
     """Distributions (T, G) after each of the T steps, from ``initial_state(num_goals)``.
 

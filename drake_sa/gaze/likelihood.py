@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from drake_sa.autonomy.belief import logsumexp, normalize_log
+from drake_sa.autonomy.belief import normalize_log
 from drake_sa.common.confidence import DEFAULT_MIN_CONFIDENCE
 from drake_sa.common.modes import Mode
 
@@ -104,19 +104,41 @@ def gaze_log_likelihood(z: np.ndarray, centres: np.ndarray, sigma_px: float,
     if not np.any(usable):
         return None
 
-    log_lik = np.empty(num_goals)
-    log_lik[usable] = -np.hypot(*(centres[usable] - z).T) / sigma_px
-    if not np.all(usable):
-        if out_of_view == "least_visible":
-            stand_in = float(np.min(log_lik[usable]))
-        else:  # uniform_share: log of the arithmetic mean of the visible likelihoods
-            stand_in = logsumexp(log_lik[usable]) - math.log(int(np.sum(usable)))
-        log_lik[~usable] = stand_in
-
-    log_p = normalize_log(log_lik)
+    distance = np.full(num_goals, np.nan)
+    distance[usable] = np.hypot(*(centres[usable] - z).T)
+    log_p = frame_log_likelihood(distance, sigma_px, out_of_view=out_of_view)
     if robot_weight > 0.0:
         log_p = normalize_log((1.0 - robot_weight) * log_p)
     return log_p
+
+
+def frame_log_likelihood(distance: np.ndarray, sigma: np.ndarray | float,
+                         exists: np.ndarray | None = None,
+                         out_of_view: str = "least_visible") -> np.ndarray:
+    """Normalised log p(g_i | I_t) (..., G) from gaze-to-goal distances (..., G), for one frame or
+    every sample of many episodes at once (any leading axes; ``sigma`` broadcasts against them).
+
+    ℓ_i = −d_i/σ, normalised over the goals. A NaN distance (out of view, unknown position) gets
+    the stand-in of :func:`gaze_log_likelihood` (``out_of_view``); a goal that does not exist
+    (``exists`` (..., G) False: padding) gets −inf and no share. A row with no distance at all
+    comes out uniform: the caller decides whether such a frame is evidence.
+    """
+    u = -np.asarray(distance, dtype=float) / sigma
+    known = ~np.isnan(u)
+    if OutOfView.parse(out_of_view, "out_of_view") == "least_visible":
+        stand_in = np.min(np.where(known, u, np.inf), axis=-1, keepdims=True)
+    else:  # uniform_share: log of the arithmetic mean of the known likelihoods
+        top = np.max(np.where(known, u, -np.inf), axis=-1, keepdims=True)
+        top = np.where(np.isfinite(top), top, 0.0)
+        with np.errstate(divide="ignore"):
+            stand_in = (top + np.log(np.sum(np.where(known, np.exp(u - top), 0.0), axis=-1,
+                                            keepdims=True))
+                        - np.log(np.maximum(np.sum(known, axis=-1, keepdims=True), 1)))
+    u = np.where(known, u, np.where(np.abs(stand_in) < np.inf, stand_in, 0.0))
+    if exists is not None:
+        u = np.where(exists, u, -np.inf)
+    peak = np.max(u, axis=-1, keepdims=True)
+    return u - peak - np.log(np.sum(np.exp(u - peak), axis=-1, keepdims=True))
 
 
 def frame_distribution(z: np.ndarray, centres: np.ndarray, sigma_px: float,

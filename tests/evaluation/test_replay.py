@@ -1,4 +1,5 @@
-"""Tests of the gaze episode format (drake_sa.trackers.episodes) and ``drake-sa replay`` (drake_sa.evaluation.replay)."""
+"""Tests of the gaze episode format (drake_sa.trackers.episodes) and ``drake-sa replay``
+(drake_sa.evaluation.replay, drake_sa.evaluation.fitting)."""
 
 from __future__ import annotations
 
@@ -12,13 +13,7 @@ import pytest
 
 from drake_sa.cli.replay import add_parser as add_replay_parser
 from drake_sa.errors import DrakeSaError
-from drake_sa.evaluation.replay import (
-    DEFAULT_LEADS,
-    DEFAULT_SIGMA,
-    make_filter,
-    score_episode,
-    summarize,
-)
+from drake_sa.evaluation.replay import DEFAULT_LEADS, DEFAULT_SIGMA
 from drake_sa.trackers.episodes import (
     episode_from_surface,
     episode_from_world,
@@ -28,6 +23,7 @@ from drake_sa.trackers.episodes import (
     write_episode,
 )
 from drake_sa.trackers.pupil import DataFileError, GazePositions, MarkerDetections, SurfaceGaze
+from tests.support.stepwise_replay import make_filter, score_episode, summarize
 
 OBJECTS = {"cup": np.array([100.0, 100.0]), "can": np.array([300.0, 100.0]),
            "box": np.array([100.0, 300.0]), "jar": np.array([300.0, 300.0])}
@@ -266,10 +262,8 @@ def test_episode_from_surface_and_events_csv(tmp_path):
 # The vectorised engine: models, baselines, cross-validation, intervals, calibration
 # ---------------------------------------------------------------------------------------------
 
+from drake_sa.evaluation.fitting import cross_validate, fit_baseline  # noqa: E402
 from drake_sa.evaluation.replay import (  # noqa: E402
-    bootstrap_means,
-    cross_validate,
-    fit_baseline,
     model_params,
     predict,
     predict_baseline,
@@ -277,6 +271,7 @@ from drake_sa.evaluation.replay import (  # noqa: E402
     query_scores,
     reliability,
 )
+from drake_sa.evaluation.statistics import bootstrap_means  # noqa: E402
 
 
 def _with_a_grasp(seed: int = 0):

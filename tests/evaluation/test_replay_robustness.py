@@ -15,17 +15,10 @@ import pytest
 from drake_sa.cli.replay import add_parser as add_replay_parser
 from drake_sa.errors import DrakeSaError
 from drake_sa.evaluation import replay
-from drake_sa.evaluation.replay import (
-    DEFAULT_LEADS,
-    make_filter,
-    model_params,
-    predict,
-    prepare,
-    query_scores,
-    score_episode,
-)
+from drake_sa.evaluation.replay import DEFAULT_LEADS, model_params, predict, prepare, query_scores
 from drake_sa.trackers.episodes import make_episode, read_episode, write_episode
 from drake_sa.trackers.pupil import DataFileError
+from tests.support.stepwise_replay import make_filter, score_episode
 
 GAZE = "t,x,y\n0.0,0.5,0.2\n1.0,0.0,0.1\n1.9,0.1,0.0\n"
 OBJECTS = "t,object,x,y\n0,cup,0,0\n0,can,10,0\n1.5,box,0,10\n"

@@ -16,10 +16,17 @@ from drake_sa.gaze.attention import (
     default_params,
     sigma_deg_from_cm,
 )
-from drake_sa.gaze.filters import FilterKind, HmmGoalFilter, KalmanGoalFilter, KalmanState
+from drake_sa.gaze.filters import (
+    FilterKind,
+    HmmGoalFilter,
+    KalmanGoalFilter,
+    KalmanState,
+    LastFrameFilter,
+)
 from drake_sa.gaze.likelihood import DEFAULT_SIGMA_DEG, gaze_log_likelihood, sigma_pixels
 
-FILTERS = {FilterKind.KALMAN: KalmanGoalFilter, FilterKind.HMM: HmmGoalFilter}
+FILTERS = {FilterKind.KALMAN: KalmanGoalFilter, FilterKind.HMM: HmmGoalFilter,
+           FilterKind.LAST_FRAME: LastFrameFilter}
 #: The smallest probability the log output takes (a filter with a zero floor / ε could give
 #: exactly 0; its log would be −inf, and 0·(−inf) = NaN in a weighted fusion).
 _MIN_PROBABILITY = 1e-300
@@ -46,7 +53,8 @@ class FixationGoalLikelihood(LeafSystem):
     :func:`~drake_sa.gaze.likelihood.gaze_log_likelihood` of the gaze point z against the
     visible objects' image centres o_i (σ = :func:`~drake_sa.gaze.likelihood.sigma_pixels` of
     ``sigma_deg``), then one step of the filter (:class:`~drake_sa.gaze.filters.KalmanGoalFilter`
-    or :class:`~drake_sa.gaze.filters.HmmGoalFilter`) with dt = ``period``. A frame with no
+    or :class:`~drake_sa.gaze.filters.HmmGoalFilter`, or no smoothing,
+    :class:`~drake_sa.gaze.filters.LastFrameFilter`) with dt = ``period``. A frame with no
     evidence (z not finite, confidence NaN or below ``min_confidence``, no visible object with a
     finite centre) only predicts, and is counted in ``rejected_frames`` (1).
 
@@ -58,8 +66,8 @@ class FixationGoalLikelihood(LeafSystem):
     Outputs, all finite: ``frame_distribution`` (G) is the last frame's p(g | I_t) (uniform
     when it gave no evidence); ``gaze_belief`` (G) the filter's p(g | η0→t) and
     ``log_gaze_belief`` (G) its log, for GoalBeliefEstimator's ``log_likelihood_gaze``. The
-    filter state (Kalman: the means then the variances, 2G; HMM: the belief, G; attention: the
-    fast then the slow vote sums, 2G) and the last frame are discrete state; before the first
+    filter state (Kalman: the means then the variances, 2G; HMM: the belief, G; last frame: its
+    log distribution, G; attention: the fast then the slow vote sums, 2G) and the last frame are discrete state; before the first
     update the belief and the frame are uniform.
 
     With ``filter="attention"`` (:class:`~drake_sa.gaze.attention.AttentionFilter`) the frame
@@ -83,7 +91,7 @@ class FixationGoalLikelihood(LeafSystem):
             sigma_deg: σ of the likelihood in degrees of visual angle (None: attention's fitted
                 σ as an angle, :func:`attention_sigma_deg`; the paper's filters 2.5°).
             min_confidence: gaze samples below this tracker confidence are dropped.
-            filter: ``"attention"`` (the default), ``"kalman"`` or ``"hmm"``.
+            filter: ``"attention"`` (the default), ``"kalman"``, ``"hmm"`` or ``"last_frame"``.
             filter_params: keyword arguments of that filter's dataclass (its defaults if None).
             period: the update period [s], the filters' dt.
             out_of_view: how an object out of view is scored (``gaze_log_likelihood``).
@@ -132,7 +140,7 @@ class FixationGoalLikelihood(LeafSystem):
         self.DeclareStateOutputPort("rejected_frames", self._rejected)
 
     @property
-    def goal_filter(self) -> KalmanGoalFilter | HmmGoalFilter | AttentionFilter:
+    def goal_filter(self) -> KalmanGoalFilter | HmmGoalFilter | LastFrameFilter | AttentionFilter:
         return self._filter
 
     @property
