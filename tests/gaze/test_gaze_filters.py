@@ -5,7 +5,17 @@ import math
 import numpy as np
 import pytest
 
-from drake_sa.gaze.filters import HmmGoalFilter, KalmanGoalFilter, KalmanState, run_filter
+from drake_sa.gaze.filters import (
+    HmmGoalFilter,
+    KalmanGoalFilter,
+    KalmanState,
+    LastFrameFilter,
+    affine_scan,
+    hmm_step,
+    kalman_gains,
+    last_evidence_index,
+    run_filter,
+)
 from drake_sa.gaze.likelihood import gaze_log_likelihood
 
 
@@ -212,3 +222,49 @@ def test_bad_parameters_raise():
         HmmGoalFilter(hazard_rate=-0.1)
     with pytest.raises(ValueError):
         HmmGoalFilter(likelihood_weight=float("nan"))
+
+
+# ---------------------------------------------------------------------------------------------
+# Last frame, padding, and the blocked recurrences
+# ---------------------------------------------------------------------------------------------
+
+def test_last_frame_holds_the_last_evidence():
+    obs = [None, fixation_on(2), None, fixation_on(0), None]
+    out = run_filter(LastFrameFilter(), 4, obs, 1.0 / 30.0)
+    np.testing.assert_allclose(out[0], 0.25)
+    np.testing.assert_allclose(out[1], np.exp(fixation_on(2)))
+    np.testing.assert_allclose(out[2], out[1])
+    np.testing.assert_allclose(out[4], np.exp(fixation_on(0)))
+    ok = np.array([[False, True, False, True, False], [False, False, False, False, True]])
+    assert last_evidence_index(ok).tolist() == [[-1, 1, 1, 3, 3], [-1, -1, -1, -1, 4]]
+
+
+def test_hmm_step_leaves_padding_goals_out():
+    exists = np.array([[True, True, True, False], [True, True, True, True]])
+    b = exists / exists.sum(axis=1, keepdims=True)
+    evidence = np.where(exists, np.array([[0.0, -1.0, -2.0, 0.0]]), 0.0)
+    out = hmm_step(b, 0.99, 0.01 * exists / exists.sum(axis=1, keepdims=True), evidence, 0.01,
+                   exists)
+    assert out[0, 3] == 0.0 and np.all(out[1] > 0.0)
+    np.testing.assert_allclose(out.sum(axis=1), 1.0)
+    # the unpadded row is the live filter's step with the same evidence
+    step = HmmGoalFilter(hazard_rate=-math.log(0.99), likelihood_weight=1.0, floor=0.01)
+    np.testing.assert_allclose(out[1], step.step(b[1], evidence[1], 1.0), rtol=1e-12)
+
+
+def test_blocked_recurrences_equal_the_stepwise_ones():
+    # The same sums in another order: equal to rounding (~1e-16 per operation; 1e-12 leaves room
+    # for 500 steps and the Möbius composition's rescaling).
+    rng = np.random.default_rng(0)
+    dt = rng.uniform(0.0, 0.02, (3, 500))
+    ok = rng.uniform(size=(3, 500)) > 0.2
+    keep = np.exp(-dt / 0.3)
+    add = rng.uniform(size=(3, 500, 4))
+    x0 = rng.uniform(size=(3, 4))
+    for blocked_out, stepwise_out in zip(affine_scan(keep, add, x0, True),
+                                         affine_scan(keep, add, x0, False)):
+        np.testing.assert_allclose(blocked_out, stepwise_out, rtol=1e-12)
+    v0 = np.full(3, 0.004)
+    for blocked_out, stepwise_out in zip(kalman_gains(dt, ok, v0, 0.005, 0.003, True),
+                                         kalman_gains(dt, ok, v0, 0.005, 0.003, False)):
+        np.testing.assert_allclose(blocked_out, stepwise_out, rtol=1e-12)
