@@ -26,7 +26,7 @@ gripper, the assembly) move probability only where they land, and a long stretch
 does not turn into certainty as a product of likelihoods does.
 
 Parameters (:class:`AttentionParams`) are fitted by maximum likelihood on real people's grasps
-(:mod:`drake_sa.evaluation.replay`); the package's fitted values are in ``attention_params.json``
+(:mod:`drake_sa.evaluation.fitting`); the package's fitted values are in ``attention_params.json``
 (:func:`default_params`), with σ on the table plane in cm. Online, in a head camera, σ is an angle:
 σ_deg = atan(σ_cm / D) at the viewing distance D (:func:`sigma_deg_from_cm`); ρ, the time constants,
 κ and α carry over unchanged (ρ is a ratio of densities at the same σ).

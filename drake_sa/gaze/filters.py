@@ -241,16 +241,16 @@ class HmmGoalFilter:
     """Discrete Bayes (HMM forward) filter over the goal, on probabilities b (G,).
 
     Predict: the goal switches at ``hazard_rate`` [1/s] to one drawn uniformly,
-        b ← e^(−λ·dt)·b + (1 − e^(−λ·dt))/G            (belief.switch_hazard)
+        b ← e^(−λ·dt)·b + (1 − e^(−λ·dt))/G            (as belief.switch_hazard)
     so with no evidence b relaxes to uniform exactly as 1/G + (b0 − 1/G)·e^(−λ·t).
     Update (a frame with evidence, log p(g | I_t) = ℓ):
         b ← normalise(b · exp(ℓ)^(w·dt))                 (in log space)
     where w = ``likelihood_weight`` is the weight per second of evidence. Consecutive 30 Hz frames
     are far from independent (one fixation lasts ~10 frames and the tracker error is correlated),
     so each frame is tempered; making the exponent w·dt makes 30 Hz and 60 Hz give the same
-    evidence per second. Finally a floor: b ← cap_and_floor(b, cap=1, floor) (belief.cap_and_floor;
-    no cap), so no goal is ever ruled out and the belief can recover after a switch. The floor must
-    be ≤ 1/G.
+    evidence per second. Finally a floor (belief.cap_and_floor's, without its cap), so no goal is
+    ever ruled out and the belief can recover after a switch. The floor must be ≤ 1/G. The
+    arithmetic of a step is :func:`hmm_step`.
 
     Defaults (ours), for a reference scene of 4 objects where the fixated one is at the gaze point
     and the three others are each 10° away (10 cm apart at ~57 cm) with σ = 2.5°, so each other

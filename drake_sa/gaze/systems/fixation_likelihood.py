@@ -67,8 +67,8 @@ class FixationGoalLikelihood(LeafSystem):
     when it gave no evidence); ``gaze_belief`` (G) the filter's p(g | η0→t) and
     ``log_gaze_belief`` (G) its log, for GoalBeliefEstimator's ``log_likelihood_gaze``. The
     filter state (Kalman: the means then the variances, 2G; HMM: the belief, G; last frame: its
-    log distribution, G; attention: the fast then the slow vote sums, 2G) and the last frame are discrete state; before the first
-    update the belief and the frame are uniform.
+    log distribution, G; attention: the fast then the slow vote sums, 2G) and the last frame are
+    discrete state; before the first update the belief and the frame are uniform.
 
     With ``filter="attention"`` (:class:`~drake_sa.gaze.attention.AttentionFilter`) the frame
     votes instead: each visible object gets r_i = exp(−d_i/σ)/(Σ_k exp(−d_k/σ) + 1/ρ) (objects
