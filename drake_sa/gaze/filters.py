@@ -49,6 +49,9 @@ class FilterKind(Mode):
     ATTENTION = "attention"
     #: No smoothing: the last frame with evidence (:class:`LastFrameFilter`).
     LAST_FRAME = "last_frame"
+    #: A Bayes filter with each fixation as evidence, per-object fixation rates relative to
+    #: elsewhere (:mod:`drake_sa.gaze.fixation_bayes`).
+    FIXATION_BAYES = "fixation_bayes"
 
 
 def _check_dt(dt: float) -> None:

@@ -156,7 +156,7 @@ def add_gaze_pipeline(builder: DiagramBuilder, scenario: Scenario, station: Stat
     # attention keeps its own σ, fitted on the table plane (cm), as an angle at a seated viewing
     # distance; gaze.sigma_deg is the paper's filters'.
     likelihood = builder.AddNamedSystem("gaze_likelihood", FixationGoalLikelihood(
-        len(names), K, None if gaze.filter == "attention" else gaze.sigma_deg,
+        len(names), K, None if gaze.filter in ("attention", "fixation_bayes") else gaze.sigma_deg,
         gaze.min_confidence, gaze.filter, period=period))
     builder.Connect(source.gaze_point, likelihood.GetInputPort("gaze_point"))
     for port in ("object_centres", "object_visible"):

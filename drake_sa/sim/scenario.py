@@ -233,8 +233,9 @@ class GazeConfig:
     min_confidence: float = 0.6
     #: Smoothing over frames: "attention" (soft dwell votes fitted on real people's grasps,
     #: drake_sa.gaze.attention, the evidence `drake-sa replay` scores; σ = atan(σ_cm / 63 cm) of
-    #: its fitted table-plane σ, about 2.3°), "kalman" (the paper's) or "hmm" (discrete Bayes with
-    #: a hazard).
+    #: its fitted table-plane σ, about 2.3°), "kalman" (the paper's), "hmm" (discrete Bayes with
+    #: a hazard), "fixation_bayes" (Bayes with each fixation as evidence, on attention's votes:
+    #: drake_sa.gaze.fixation_bayes) or "last_frame" (no smoothing).
     filter: str = "attention"
     #: Gaze within this angle of the gripper tells nothing about the goal [deg].
     gripper_radius_deg: float = 3.0

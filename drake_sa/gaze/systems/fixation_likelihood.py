@@ -23,6 +23,7 @@ from drake_sa.gaze.filters import (
     KalmanState,
     LastFrameFilter,
 )
+from drake_sa.gaze.fixation_bayes import FixationBayesFilter, FixationBayesParams
 from drake_sa.gaze.likelihood import DEFAULT_SIGMA_DEG, gaze_log_likelihood, sigma_pixels
 
 FILTERS = {FilterKind.KALMAN: KalmanGoalFilter, FilterKind.HMM: HmmGoalFilter,
@@ -77,6 +78,13 @@ class FixationGoalLikelihood(LeafSystem):
     ``filter_params`` are :class:`~drake_sa.gaze.attention.AttentionParams` fields (default: the
     package's fitted ones) and σ is ``sigma_deg``; :func:`attention_sigma_deg` gives the fitted
     table-plane σ as a visual angle.
+
+    With ``filter="fixation_bayes"`` (:class:`~drake_sa.gaze.fixation_bayes.FixationBayesFilter`)
+    the same responsibilities, times (1 − robot_weight), are a fixation's evidence about the goal
+    (per-object fixation rates relative to elsewhere, each fixation counted once), in an HMM
+    forward filter whose state is the belief (G); ``filter_params`` are
+    :class:`~drake_sa.gaze.fixation_bayes.FixationBayesParams` fields (default ρ: the attention
+    model's fitted one) and σ is ``sigma_deg`` (default: attention's).
     """
 
     def __init__(self, num_goals: int, K: np.ndarray, sigma_deg: float | None = None,
@@ -89,9 +97,11 @@ class FixationGoalLikelihood(LeafSystem):
             num_goals: G.
             K: (3, 3) the world camera's intrinsics (for σ in pixels).
             sigma_deg: σ of the likelihood in degrees of visual angle (None: attention's fitted
-                σ as an angle, :func:`attention_sigma_deg`; the paper's filters 2.5°).
+                σ as an angle, :func:`attention_sigma_deg`, for attention and fixation_bayes;
+                the paper's filters 2.5°).
             min_confidence: gaze samples below this tracker confidence are dropped.
-            filter: ``"attention"`` (the default), ``"kalman"``, ``"hmm"`` or ``"last_frame"``.
+            filter: ``"attention"`` (the default), ``"kalman"``, ``"hmm"``, ``"last_frame"`` or
+                ``"fixation_bayes"``.
             filter_params: keyword arguments of that filter's dataclass (its defaults if None).
             period: the update period [s], the filters' dt.
             out_of_view: how an object out of view is scored (``gaze_log_likelihood``).
@@ -99,16 +109,23 @@ class FixationGoalLikelihood(LeafSystem):
         super().__init__()
         filter = FilterKind.parse(filter, "FixationGoalLikelihood: filter")
         self._G = int(num_goals)
-        if sigma_deg is None:
-            sigma_deg = attention_sigma_deg() if filter == FilterKind.ATTENTION else DEFAULT_SIGMA_DEG
-        self._sigma_px = sigma_pixels(sigma_deg, K)
-        self._min_confidence = float(min_confidence)
         self._kalman = filter == FilterKind.KALMAN
         self._attention = filter == FilterKind.ATTENTION
+        self._fixation_bayes = filter == FilterKind.FIXATION_BAYES
+        if sigma_deg is None:
+            # The votes of both are the attention model's, at its fitted σ.
+            sigma_deg = (attention_sigma_deg() if self._attention or self._fixation_bayes
+                         else DEFAULT_SIGMA_DEG)
+        self._sigma_px = sigma_pixels(sigma_deg, K)
+        self._min_confidence = float(min_confidence)
         if self._attention:
             fields = {k: v for k, v in vars(default_params()).items() if k != "sigma"}
             fields.update(filter_params or {})
             self._filter = AttentionFilter(AttentionParams(sigma=self._sigma_px, **fields))
+        elif self._fixation_bayes:
+            fields = {"elsewhere_ratio": default_params().elsewhere_ratio,
+                      **dict(filter_params or {})}
+            self._filter = FixationBayesFilter(FixationBayesParams(sigma=self._sigma_px, **fields))
         else:
             self._filter = FILTERS[filter](**dict(filter_params or {}))
         self._period = float(period)
@@ -164,9 +181,10 @@ class FixationGoalLikelihood(LeafSystem):
             weight = 0.0 if math.isnan(weight) else min(max(weight, 0.0), 1.0)
         return gaze, centres, visible, weight
 
-    def _attention_votes(self, gaze: np.ndarray, centres: np.ndarray, visible: np.ndarray,
-                         weight: float) -> np.ndarray | None:
-        """The frame's votes times its duration (G,), or None without evidence."""
+    def _vote_distances(self, gaze: np.ndarray, centres: np.ndarray,
+                        visible: np.ndarray) -> np.ndarray | None:
+        """The gaze point's distances (G,) to the objects in view (NaN for the others), or
+        None for a frame without evidence."""
         usable = visible & np.all(np.isfinite(centres), axis=1)
         if (not np.all(np.isfinite(gaze[:2])) or not np.isfinite(gaze[2])
                 or gaze[2] < self._min_confidence or not np.any(usable)):
@@ -174,7 +192,24 @@ class FixationGoalLikelihood(LeafSystem):
         distance = np.where(usable, np.hypot(*(centres - gaze[:2]).T), np.nan)
         if not np.all(np.isfinite(distance[usable])):
             return None
+        return distance
+
+    def _attention_votes(self, gaze: np.ndarray, centres: np.ndarray, visible: np.ndarray,
+                         weight: float) -> np.ndarray | None:
+        """The frame's votes times its duration (G,), or None without evidence."""
+        distance = self._vote_distances(gaze, centres, visible)
+        if distance is None:
+            return None
         return self._filter.weighted_votes(distance, self._period) * (1.0 - weight)
+
+    def _fixation_responsibilities(self, gaze: np.ndarray, centres: np.ndarray,
+                                   visible: np.ndarray, weight: float) -> np.ndarray | None:
+        """The frame's responsibilities (G,), a fixation on the robot counted as elsewhere;
+        None without evidence."""
+        distance = self._vote_distances(gaze, centres, visible)
+        if distance is None:
+            return None
+        return self._filter.responsibilities(distance) * (1.0 - weight)
 
     def _observation(self, context: Context) -> np.ndarray | None:
         """The frame's normalised log p(g | I_t), or None when it carries no evidence."""
@@ -197,6 +232,11 @@ class FixationGoalLikelihood(LeafSystem):
                  else self._filter.accumulate(previous, votes, self._period))
             state.set_value(self._state, np.concatenate([s.fast, s.slow]))
             if votes is None:
+                observation = None
+        elif self._fixation_bayes:
+            r = self._fixation_responsibilities(*self._inputs(context))
+            state.set_value(self._state, self._filter.step(x, r, self._period))
+            if r is None:
                 observation = None
         else:
             s = self._filter.step(self._filter_state(x), observation, self._period)
