@@ -65,7 +65,11 @@ def nelder_mead(f: Callable[[np.ndarray], float], x0: np.ndarray, step: float = 
 #: The parameters each model's fit moves (in logs); the others stay as given.
 FIT_KEYS = {"attention": ("sigma", "elsewhere_ratio", "tau_fast_s", "tau_slow_s", "kappa_slow",
                           "alpha_s"),
-            "kalman": ("sigma", "q"), "hmm": ("sigma", "hazard_rate"), "none": ("sigma",)}
+            "kalman": ("sigma", "q"), "hmm": ("sigma", "hazard_rate"), "none": ("sigma",),
+            # The weight stays 1 (each fixation counts once) and T_fix and the floor as given:
+            # the rates set how much a fixation tells.
+            "fixation_bayes": ("sigma", "elsewhere_ratio", "goal_rate", "other_rate",
+                               "hazard_rate")}
 
 
 def fit_model(prep: Prepared, model: str, start: Mapping, train: np.ndarray | None = None,

@@ -48,6 +48,11 @@ from drake_sa.gaze.filters import (
     kalman_means,
     last_evidence_index,
 )
+from drake_sa.gaze.fixation_bayes import (
+    FixationBayesFilter,
+    FixationBayesParams,
+    fixation_evidence,
+)
 from drake_sa.gaze.likelihood import DEFAULT_SIGMA_DEG, frame_log_likelihood, sigma_pixels
 from drake_sa.trackers.episodes import Episode
 
@@ -71,7 +76,10 @@ DEFAULT_SIGMA = {
 # The engine: every episode at once
 # ---------------------------------------------------------------------------------------------
 
-MODELS = ("attention", "kalman", "hmm", "none")
+MODELS = ("attention", "kalman", "hmm", "none", "fixation_bayes")
+#: The fixation_bayes parameters a model record holds (σ besides).
+FIXATION_BAYES_KEYS = ("elsewhere_ratio", "goal_rate", "other_rate", "weight", "fixation_s",
+                       "hazard_rate", "floor")
 BASELINES = ("last_gaze_nearest", "most_dwelled")
 #: Positions for a query at t_q are looked up at t_q − LOOKUP_EPS_S: an object grasped at t is
 #: "in the hand" (unknown) from t on, so at lead 0 it must be seen where it was just before.
@@ -341,6 +349,32 @@ def _run_attention(prep: Prepared, params: AttentionParams, sigma: np.ndarray) -
     return filt.dwell(filt.decay(q_state, prep.q_age))
 
 
+def _run_fixation_bayes(prep: Prepared, params: FixationBayesParams,
+                        sigma: np.ndarray) -> np.ndarray:
+    """FixationBayesFilter over every episode at once, one sample at a time (as the HMM): the
+    belief (Q, G) at each query's sample. The responsibilities and their evidence are computed
+    per chunk; the steps are the filter's own."""
+    p = dataclasses.replace(params, sigma=1.0)
+    f = FixationBayesFilter(p)
+    count = prep.exists.sum(axis=1, keepdims=True)
+    b = prep.exists / count
+    at = np.empty(prep.candidates.shape)
+    exists = None if np.all(prep.exists) else prep.exists
+    for start, stop in _chunks(prep):
+        dt = prep.dt[:, start:stop]
+        keep = np.exp(-p.hazard_rate * dt)[..., None]
+        reset = (1.0 - keep) * prep.exists[:, None] / count[:, None]
+        r = f.responsibilities(prep.dist[:, start:stop] / sigma[:, None, None])
+        evidence = np.where(prep.exists[:, None],
+                            fixation_evidence(r, dt, p, prep.ok[:, start:stop]), 0.0)
+        out = np.empty(evidence.shape)
+        for k in range(evidence.shape[1]):
+            b = hmm_step(b, keep[:, k], reset[:, k], evidence[:, k], p.floor, exists)
+            out[:, k] = b
+        _at_queries(prep, start, stop, out, at)
+    return at
+
+
 def _restrict(prep: Prepared, p: np.ndarray) -> np.ndarray:
     """Probabilities (Q, G) renormalised over each query's candidates (uniform if no mass)."""
     p = np.where(prep.candidates, np.maximum(p, 0.0), 0.0)
@@ -375,6 +409,9 @@ def predict(prep: Prepared, model: str, params: Mapping) -> np.ndarray:
         dists = _run_hmm(prep, sigma, f)
     elif model == "none":
         dists = _run_last_frame(prep, sigma)
+    elif model == "fixation_bayes":
+        fields = {k: float(params[k]) for k in FIXATION_BAYES_KEYS}
+        dists = _run_fixation_bayes(prep, FixationBayesParams(sigma=1.0, **fields), sigma)
     else:
         raise ValueError(f"unknown model {model!r}; expected one of {MODELS}")
     p = np.where((prep.q_sample < 0)[:, None], 1.0, dists)
@@ -426,6 +463,12 @@ def model_params(model: str, units: str = "cm") -> dict[str, float | str]:
                "likelihood_weight": f.likelihood_weight, "floor": f.floor}
     elif model == "none":
         out = {"sigma": DEFAULT_SIGMA[units]}
+    elif model == "fixation_bayes":
+        # The attention model's fitted σ and ρ (its votes), the filter's own defaults.
+        attention = default_params()
+        f = FixationBayesParams(sigma=attention.sigma, elsewhere_ratio=attention.elsewhere_ratio)
+        out = {k: getattr(f, k) for k in FIXATION_BAYES_KEYS}
+        out["sigma"] = attention.sigma * DEFAULT_SIGMA[units] / DEFAULT_SIGMA["cm"]
     else:
         raise ValueError(f"unknown model {model!r}; expected one of {MODELS}")
     out["units"] = units

@@ -1,6 +1,6 @@
 """The live gaze system and replay run one filter: FixationGoalLikelihood stepped frame by frame
 and replay's vectorised engine over the whole recording give the same p(goal) on every sample,
-for every filter (attention, hmm, kalman, last_frame).
+for every filter (attention, hmm, kalman, last_frame, fixation_bayes).
 
 Tolerance 1e-12 on probabilities: both paths call the same functions of drake_sa.gaze, but the
 live one normalises each frame and renormalises its belief in a slightly different order
@@ -25,7 +25,8 @@ PERIOD = 1.0 / 32.0
 K = np.array([[829.0, 0.0, 640.0], [0.0, 800.0, 360.0], [0.0, 0.0, 1.0]])
 CENTRES = np.array([[300.0, 300.0], [500.0, 320.0], [700.0, 280.0], [520.0, 500.0]])
 #: replay's model name of each live filter
-MODELS = {"attention": "attention", "hmm": "hmm", "kalman": "kalman", "last_frame": "none"}
+MODELS = {"attention": "attention", "hmm": "hmm", "kalman": "kalman", "last_frame": "none",
+          "fixation_bayes": "fixation_bayes"}
 TOLERANCE = 1e-12
 
 
@@ -76,6 +77,8 @@ def test_the_live_system_and_replay_give_the_same_probabilities(kind):
     online, sigma_px = online_beliefs(kind, t, xy, confidence)
     replayed = replay_beliefs(MODELS[kind], t, xy, confidence, sigma_px)
     np.testing.assert_allclose(replayed, online, rtol=0.0, atol=TOLERANCE)
-    # not trivially: the belief moves far from uniform, and blinks and low confidence occur
-    assert np.max(online) > 0.6
+    # not trivially: the belief moves far from uniform (0.25; fixation_bayes, which counts a
+    # fixation once and these samples 40 px from their object as partly elsewhere, to 0.39),
+    # and blinks and low confidence occur
+    assert np.max(online) > (0.35 if kind == "fixation_bayes" else 0.6)
     assert np.any(np.isnan(xy)) and np.any(confidence[np.isfinite(xy[:, 0])] < 0.6)
