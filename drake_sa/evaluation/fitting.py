@@ -69,7 +69,9 @@ FIT_KEYS = {"attention": ("sigma", "elsewhere_ratio", "tau_fast_s", "tau_slow_s"
             # The weight stays 1 (each fixation counts once) and T_fix and the floor as given:
             # the rates set how much a fixation tells.
             "fixation_bayes": ("sigma", "elsewhere_ratio", "goal_rate", "other_rate",
-                               "hazard_rate")}
+                               "hazard_rate"),
+            # No memory or prior to fit: only where a vote lands.
+            "aggregate": ("sigma", "elsewhere_ratio")}
 
 
 def fit_model(prep: Prepared, model: str, start: Mapping, train: np.ndarray | None = None,

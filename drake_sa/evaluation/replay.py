@@ -36,7 +36,13 @@ import numpy as np
 
 from drake_sa.common.confidence import DEFAULT_MIN_CONFIDENCE
 from drake_sa.evaluation.statistics import bootstrap_means
-from drake_sa.gaze.attention import AttentionFilter, AttentionParams, AttentionState, default_params
+from drake_sa.gaze.attention import (
+    AttentionFilter,
+    AttentionParams,
+    AttentionState,
+    aggregate_params,
+    default_params,
+)
 from drake_sa.gaze.filters import (
     HmmGoalFilter,
     KalmanGoalFilter,
@@ -76,7 +82,7 @@ DEFAULT_SIGMA = {
 # The engine: every episode at once
 # ---------------------------------------------------------------------------------------------
 
-MODELS = ("attention", "kalman", "hmm", "none", "fixation_bayes")
+MODELS = ("attention", "kalman", "hmm", "none", "fixation_bayes", "aggregate")
 #: The fixation_bayes parameters a model record holds (σ besides).
 FIXATION_BAYES_KEYS = ("elsewhere_ratio", "goal_rate", "other_rate", "weight", "fixation_s",
                        "hazard_rate", "floor")
@@ -394,7 +400,7 @@ def predict(prep: Prepared, model: str, params: Mapping) -> np.ndarray:
         sigma = prep.sigma
     else:
         sigma = float(params["sigma"]) * prep.unit_sigma / DEFAULT_SIGMA[params.get("units", "cm")]
-    if model == "attention":
+    if model in ("attention", "aggregate"):
         fields = {k: float(params[k]) for k in ("elsewhere_ratio", "tau_fast_s", "tau_slow_s",
                                                  "kappa_slow", "alpha_s")}
         n = _run_attention(prep, AttentionParams(sigma=1.0, **fields), sigma)
@@ -450,8 +456,8 @@ def query_scores(prep: Prepared, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]
 def model_params(model: str, units: str = "cm") -> dict[str, float | str]:
     """A model's starting parameters: attention, the package's fitted ones (σ in cm, scaled to
     ``units``); the others, their filters' defaults with the unit's default σ."""
-    if model == "attention":
-        p = default_params()
+    if model in ("attention", "aggregate"):
+        p = default_params() if model == "attention" else aggregate_params()
         out: dict = {k: v for k, v in dataclasses.asdict(p).items() if k != "max_vote_s"}
         out["sigma"] = p.sigma * DEFAULT_SIGMA[units] / DEFAULT_SIGMA["cm"]
     elif model == "kalman":

@@ -89,6 +89,24 @@ def default_params() -> AttentionParams:
     return load_params()[0]
 
 
+#: The aggregate model's memory: e^(−60 s/τ) = 1 − 6e-8 over a minute's trial, no forgetting.
+AGGREGATE_MEMORY_S = 1e9
+#: The aggregate model's prior dwell per object [s].
+AGGREGATE_PRIOR_S = 1e-3
+
+
+def aggregate_params(params: AttentionParams | None = None) -> AttentionParams:
+    """Aggregate gaze (Aronson et al., IROS 2021): the share of the votes each object has had
+    so far, no forgetting and no slow term; σ and ρ are ``params``' (default: the package's
+    fitted ones). The prior is a millisecond of dwell, so that an object not yet looked at has
+    a finite log p; the shares are otherwise untouched. Its belief is near certain of the first
+    object looked at: a benchmark of how decisive gaze is, not a belief to drive the arm with."""
+    params = default_params() if params is None else params
+    return dataclasses.replace(params, tau_fast_s=AGGREGATE_MEMORY_S,
+                               tau_slow_s=AGGREGATE_MEMORY_S, kappa_slow=0.0,
+                               alpha_s=AGGREGATE_PRIOR_S)
+
+
 def sigma_deg_from_cm(sigma_cm: float, viewing_distance_cm: float = SEATED_VIEWING_DISTANCE_CM,
                       ) -> float:
     """σ on a plane facing the eye at distance D → visual angle: atan(σ_cm / D) in degrees."""

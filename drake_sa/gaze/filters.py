@@ -52,6 +52,13 @@ class FilterKind(Mode):
     #: A Bayes filter with each fixation as evidence, per-object fixation rates relative to
     #: elsewhere (:mod:`drake_sa.gaze.fixation_bayes`).
     FIXATION_BAYES = "fixation_bayes"
+    #: The share of the attention votes so far, no forgetting (aggregate gaze, IROS 2021):
+    #: :func:`drake_sa.gaze.attention.aggregate_params`.
+    AGGREGATE = "aggregate"
+
+
+#: The filters on the attention model's votes, at its fitted σ by default.
+VOTE_FILTERS = (FilterKind.ATTENTION, FilterKind.FIXATION_BAYES, FilterKind.AGGREGATE)
 
 
 def _check_dt(dt: float) -> None:

@@ -21,6 +21,7 @@ from drake_sa.gaze.fiducials import (
     object_marker_map,
     table_marker_ids,
 )
+from drake_sa.gaze.filters import VOTE_FILTERS
 from drake_sa.gaze.likelihood import sigma_pixels
 from drake_sa.gaze.systems.fiducial_localizer import FiducialLocalizer
 from drake_sa.gaze.systems.fixation_likelihood import FixationGoalLikelihood
@@ -156,7 +157,7 @@ def add_gaze_pipeline(builder: DiagramBuilder, scenario: Scenario, station: Stat
     # attention keeps its own σ, fitted on the table plane (cm), as an angle at a seated viewing
     # distance; gaze.sigma_deg is the paper's filters'.
     likelihood = builder.AddNamedSystem("gaze_likelihood", FixationGoalLikelihood(
-        len(names), K, None if gaze.filter in ("attention", "fixation_bayes") else gaze.sigma_deg,
+        len(names), K, None if gaze.filter in VOTE_FILTERS else gaze.sigma_deg,
         gaze.min_confidence, gaze.filter, period=period))
     builder.Connect(source.gaze_point, likelihood.GetInputPort("gaze_point"))
     for port in ("object_centres", "object_visible"):

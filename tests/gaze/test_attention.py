@@ -10,6 +10,7 @@ import pytest
 from drake_sa.gaze.attention import (
     AttentionFilter,
     AttentionParams,
+    aggregate_params,
     default_params,
     load_params,
     sigma_deg_from_cm,
@@ -98,3 +99,19 @@ def test_bad_parameters_are_rejected():
         AttentionParams(0.0, 10.0, 0.1, 1.0, 0.1, 0.0)
     with pytest.raises(ValueError, match="kappa_slow must be >= 0"):
         AttentionParams(1.0, 10.0, 0.1, 1.0, -0.1, 0.0)
+
+
+def test_aggregate_gaze_is_the_share_of_the_votes_so_far():
+    f = AttentionFilter(aggregate_params())
+    state = f.initial_state(3)
+    on = {0: np.array([0.0, np.inf, np.inf]), 1: np.array([np.inf, 0.0, np.inf])}
+    # 0.6 s on object 0, then 0.3 s on object 1, then 20 s elsewhere (the gripper): nothing is
+    # forgotten, so the shares stay 2 : 1 (each vote r = 1/(1 + 1/ρ) of its sample).
+    for target, seconds in ((0, 0.6), (1, 0.3)):
+        for _ in range(round(seconds * 30)):
+            state = f.step(state, on[target], 1.0 / 30.0)
+    for _ in range(20 * 30):
+        state = f.step(state, None, 1.0 / 30.0)
+    r = 1.0 / (1.0 + 1.0 / f.params.elsewhere_ratio)
+    n = np.array([0.6 * r, 0.3 * r, 0.0]) + 1e-3
+    np.testing.assert_allclose(f.distribution(state), n / n.sum(), rtol=1e-6)

@@ -127,3 +127,4 @@ def test_the_live_system_steps_the_same_filter_and_ignores_the_robot():
     relaxed = f.step(before, None, period)
     np.testing.assert_allclose(dut.GetOutputPort("gaze_belief").Eval(context), relaxed,
                                atol=1e-12)
+

@@ -1,6 +1,6 @@
 """The live gaze system and replay run one filter: FixationGoalLikelihood stepped frame by frame
 and replay's vectorised engine over the whole recording give the same p(goal) on every sample,
-for every filter (attention, hmm, kalman, last_frame, fixation_bayes).
+for every filter (attention, hmm, kalman, last_frame, fixation_bayes, aggregate).
 
 Tolerance 1e-12 on probabilities: both paths call the same functions of drake_sa.gaze, but the
 live one normalises each frame and renormalises its belief in a slightly different order
@@ -26,7 +26,7 @@ K = np.array([[829.0, 0.0, 640.0], [0.0, 800.0, 360.0], [0.0, 0.0, 1.0]])
 CENTRES = np.array([[300.0, 300.0], [500.0, 320.0], [700.0, 280.0], [520.0, 500.0]])
 #: replay's model name of each live filter
 MODELS = {"attention": "attention", "hmm": "hmm", "kalman": "kalman", "last_frame": "none",
-          "fixation_bayes": "fixation_bayes"}
+          "fixation_bayes": "fixation_bayes", "aggregate": "aggregate"}
 TOLERANCE = 1e-12
 
 

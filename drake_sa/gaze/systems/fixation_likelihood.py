@@ -13,6 +13,7 @@ from drake_sa.gaze.attention import (
     AttentionFilter,
     AttentionParams,
     AttentionState,
+    aggregate_params,
     default_params,
     sigma_deg_from_cm,
 )
@@ -22,6 +23,7 @@ from drake_sa.gaze.filters import (
     KalmanGoalFilter,
     KalmanState,
     LastFrameFilter,
+    VOTE_FILTERS,
 )
 from drake_sa.gaze.fixation_bayes import FixationBayesFilter, FixationBayesParams
 from drake_sa.gaze.likelihood import DEFAULT_SIGMA_DEG, gaze_log_likelihood, sigma_pixels
@@ -97,11 +99,11 @@ class FixationGoalLikelihood(LeafSystem):
             num_goals: G.
             K: (3, 3) the world camera's intrinsics (for σ in pixels).
             sigma_deg: σ of the likelihood in degrees of visual angle (None: attention's fitted
-                σ as an angle, :func:`attention_sigma_deg`, for attention and fixation_bayes;
-                the paper's filters 2.5°).
+                σ as an angle, :func:`attention_sigma_deg`, for the filters on its votes,
+                ``VOTE_FILTERS``; the paper's filters 2.5°).
             min_confidence: gaze samples below this tracker confidence are dropped.
-            filter: ``"attention"`` (the default), ``"kalman"``, ``"hmm"``, ``"last_frame"`` or
-                ``"fixation_bayes"``.
+            filter: ``"attention"`` (the default), ``"kalman"``, ``"hmm"``, ``"last_frame"``,
+                ``"fixation_bayes"`` or ``"aggregate"`` (attention without forgetting or prior).
             filter_params: keyword arguments of that filter's dataclass (its defaults if None).
             period: the update period [s], the filters' dt.
             out_of_view: how an object out of view is scored (``gaze_log_likelihood``).
@@ -110,16 +112,16 @@ class FixationGoalLikelihood(LeafSystem):
         filter = FilterKind.parse(filter, "FixationGoalLikelihood: filter")
         self._G = int(num_goals)
         self._kalman = filter == FilterKind.KALMAN
-        self._attention = filter == FilterKind.ATTENTION
+        self._attention = filter in (FilterKind.ATTENTION, FilterKind.AGGREGATE)
         self._fixation_bayes = filter == FilterKind.FIXATION_BAYES
         if sigma_deg is None:
-            # The votes of both are the attention model's, at its fitted σ.
-            sigma_deg = (attention_sigma_deg() if self._attention or self._fixation_bayes
-                         else DEFAULT_SIGMA_DEG)
+            # The votes are the attention model's, at its fitted σ.
+            sigma_deg = attention_sigma_deg() if filter in VOTE_FILTERS else DEFAULT_SIGMA_DEG
         self._sigma_px = sigma_pixels(sigma_deg, K)
         self._min_confidence = float(min_confidence)
         if self._attention:
-            fields = {k: v for k, v in vars(default_params()).items() if k != "sigma"}
+            base = aggregate_params() if filter == FilterKind.AGGREGATE else default_params()
+            fields = {k: v for k, v in vars(base).items() if k != "sigma"}
             fields.update(filter_params or {})
             self._filter = AttentionFilter(AttentionParams(sigma=self._sigma_px, **fields))
         elif self._fixation_bayes:
