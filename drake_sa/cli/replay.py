@@ -9,8 +9,9 @@ cannot end in a traceback. An episode without usable gaze (no sample with a posi
 confidence at or above --min-confidence, a known object and a duration) is left out of the
 scores with a warning, and the report counts it: ``warnings.episodes_without_gaze`` (and
 ``excluded_episodes`` names them); ``warnings.queries_without_gaze`` counts the scored
-(event, lead) queries with no evidence before them, where every model gives its prior.
---sigma is in the episodes' units, so it needs episodes that share one.
+(event, lead) queries with no evidence before them, where every model gives its prior
+(``over_time.queries_without_gaze`` the over-time ones). --sigma is in the episodes' units, so
+it needs episodes that share one.
 """
 
 from __future__ import annotations
@@ -29,10 +30,11 @@ import numpy as np
 from drake_sa.cli.outputs import check_out_dir, check_out_file
 from drake_sa.common.confidence import DEFAULT_MIN_CONFIDENCE
 from drake_sa.errors import ReplayError
-from drake_sa.evaluation.fitting import cross_validate, fit_baseline, fit_model
+from drake_sa.evaluation.fitting import OBJECTIVES, cross_validate, fit_baseline, fit_model
 from drake_sa.evaluation.replay import (
     BASELINES,
     DEFAULT_LEADS,
+    DEFAULT_OVER_TIME_STEP_S,
     DEFAULT_SIGMA,
     MODELS,
     PUPIL_WORLD_K,
@@ -52,6 +54,9 @@ from drake_sa.trackers.episodes import Episode, read_episode
 
 _log = logging.getLogger(__name__)
 
+#: The fit's value in the report, per objective.
+OBJECTIVE_KEYS = {"leads": "sum_log_p_true", "over_time": "sum_over_events_time_averaged_log_p_true"}
+
 
 def _leads(text: str) -> list[float]:
     try:
@@ -69,8 +74,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "replay", help="score gaze goal models on recorded episodes",
         description="Run a gaze goal model over recorded gaze episodes (folders of gaze.csv, "
         "objects.csv, events.csv, episode.json) and score its prediction of each event's goal at "
-        "lead times before it, with two baselines (the candidate nearest the last confident "
-        "sample; the most dwelled-on candidate of the last 5 s).")
+        "lead times before it, and over time (every --over-time-step from the previous grasp), "
+        "with two baselines (the candidate nearest the last confident sample; the most "
+        "dwelled-on candidate of the last 5 s).")
     p.add_argument("episodes", nargs="+", type=Path, metavar="EPISODE", help="episode folders")
     p.add_argument("--model", choices=MODELS, default=None,
                    help="attention (default: soft dwell votes with two-time-scale forgetting, "
@@ -98,6 +104,14 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    help="drop gaze below this confidence (default: %(default)s)")
     p.add_argument("--leads", type=_leads, default=list(DEFAULT_LEADS),
                    help="comma-separated lead times [s] (default: 0,0.25,0.5,1,2)")
+    p.add_argument("--over-time-step", type=float, default=DEFAULT_OVER_TIME_STEP_S,
+                   metavar="S", help="also score the belief every S seconds from the previous "
+                   "grasp (the first gaze sample for the first) up to each grasp; 0: leads only "
+                   "(default: %(default)s)")
+    p.add_argument("--objective", choices=OBJECTIVES, default="leads",
+                   help="what --fit and --cv maximise: leads, the sum of log p(true) at the "
+                   "leads; over_time, the time-averaged log p(true) per event, summed over "
+                   "events (default: %(default)s)")
     p.add_argument("--fit", action="store_true",
                    help="fit the model's parameters by maximum likelihood on these episodes, then "
                    "score with them (in-sample)")
@@ -118,7 +132,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--per-event", type=Path, default=None, metavar="CSV",
                    help="write episode, event, lead, true, predicted, p_true per query")
     p.add_argument("--plots", type=Path, default=None, metavar="DIR",
-                   help="write accuracy_vs_lead.png and reliability.png here")
+                   help="write accuracy_vs_lead.png, reliability.png and (over time) "
+                   "reliability_over_time.png here")
     p.set_defaults(run=run)
     return p
 
@@ -170,8 +185,8 @@ def _leave_out_without_gaze(args: argparse.Namespace, episodes: list[Episode],
         raise ReplayError(f"no episode has usable gaze (a sample with a position, confidence >= "
                           f"{args.min_confidence:g} and a known object): {', '.join(left_out)}")
     episodes, paths, sigmas = ([v[k] for k in keep] for v in (episodes, paths, sigmas))
-    return episodes, paths, sigmas, prepare(episodes, args.leads, args.min_confidence,
-                                            sigmas), left_out
+    return episodes, paths, sigmas, prepare(episodes, args.leads, args.min_confidence, sigmas,
+                                            args.over_time_step), left_out
 
 
 def _start_params(args: argparse.Namespace, model: str, unit: str) -> dict:
@@ -221,6 +236,28 @@ def _print_table(report: dict, model: str, header: str) -> None:
     if ci:
         print(f"{model} accuracy, 95% interval over participants: {ci}")
     print(f"{model} ECE per lead: " + ", ".join(f"{k} {v:.3f}" for k, v in m["ece"].items()))
+    if "over_time" in report:
+        _print_over_time(report, names)
+
+
+def _print_over_time(report: dict, names: list[str]) -> None:
+    """The over-time figures, a row per model: log p(true) with its interval, Brier, ECE and
+    accuracy, log p by quarter of the interval, and the early peak."""
+    ot = report["over_time"]
+    print(f"over time: every {ot['step_s']:g} s from the previous grasp to each grasp "
+          f"({ot['queries']:,} queries, {ot['events']} events; per event, then over events)")
+    print(f"{'model':>17}  {'log p [95%]':>21}  {'Brier':>5}  {'ECE':>5}  {'acc':>5}  "
+          f"{'log p by quarter 0-25 .. 75-100%':>32}  {'peak 0.2 s mean/p90':>19}")
+    for n in names:
+        m = report["models"][n]["over_time"]
+        ci = f"[{_fmt(m['log_p_true_ci'][0], 0, 2)}, {_fmt(m['log_p_true_ci'][1], 0, 2)}]"
+        quarters = " ".join(_fmt(q["log_p_true"], 7, 2) for q in m["by_quarter"])
+        print(f"{n[:17]:>17}  {_fmt(m['log_p_true'], 6, 2)} {ci:>14}  {_fmt(m['brier'], 5)}  "
+              f"{_fmt(m['ece'], 5)}  {_fmt(m['accuracy'], 5)}  {quarters:>32}  "
+              f"{_fmt(m['early_peak_mean'], 9)}/{_fmt(m['early_peak_p90'], 0)}")
+    c = ot["chance"]
+    print(f"{'chance':>17}  {_fmt(c['log_p_true'], 6, 2)} {'':>14}  {_fmt(c['brier'], 5)}  "
+          f"{'':>5}  {_fmt(c['accuracy'], 5)}")
 
 
 def _plots(folder: Path, report: dict, model: str) -> None:
@@ -249,6 +286,18 @@ def _plots(folder: Path, report: dict, model: str) -> None:
     errorbar_chart(diagonal, rel, title=f"Reliability of {model}: accuracy per top-probability bin",
                    xlabel="top probability (bin centre)", ylabel="accuracy",
                    zero_line=False, path=folder / "reliability.png")
+    if "over_time" not in report["models"][model]:
+        return
+    over_time = report["models"][model]["over_time"]
+    rel = {}
+    for label, figures in [("all", over_time)] + [
+            (f"{25 * k}-{25 * (k + 1)}%", q) for k, q in enumerate(over_time["by_quarter"])]:
+        acc = np.array([np.nan if v is None else v for v in figures["reliability"]["accuracy"]])
+        rel[label] = (acc, acc, acc)
+    rel["perfect"] = (diagonal, diagonal, diagonal)
+    errorbar_chart(diagonal, rel, title=f"Reliability of {model} over time, by quarter of the "
+                   "interval", xlabel="top probability (bin centre)", ylabel="accuracy",
+                   zero_line=False, path=folder / "reliability_over_time.png")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -260,6 +309,12 @@ def run(args: argparse.Namespace) -> int:
         raise ReplayError("--cv fits every fold itself; drop --fit")
     if args.bootstrap < 1:
         raise ReplayError(f"--bootstrap must be >= 1, got {args.bootstrap}")
+    if not (np.isfinite(args.over_time_step) and args.over_time_step >= 0):
+        raise ReplayError(f"--over-time-step must be >= 0 seconds, got {args.over_time_step}")
+    if args.objective == "over_time" and not (args.fit or args.cv):
+        raise ReplayError("--objective is what --fit or --cv maximises; add one of them")
+    if args.objective == "over_time" and args.over_time_step == 0:
+        raise ReplayError("--objective over_time needs over-time queries (--over-time-step > 0)")
     for flag, path in (("--json", args.json), ("--per-event", args.per_event),
                        ("--save-params", args.save_params)):
         if path is not None:
@@ -276,7 +331,7 @@ def run(args: argparse.Namespace) -> int:
                           ": score each unit separately, or drop --sigma (each episode then "
                           "gets episode.json's sigma or its unit's default)")
     sigmas = [_sigma_for(args, ep) for ep in episodes]
-    prep = prepare(episodes, args.leads, args.min_confidence, sigmas)
+    prep = prepare(episodes, args.leads, args.min_confidence, sigmas, args.over_time_step)
     episodes, paths, sigmas, prep, left_out = _leave_out_without_gaze(
         args, episodes, list(args.episodes), sigmas, prep)
     units = sorted({ep.units for ep in episodes})
@@ -285,17 +340,19 @@ def run(args: argparse.Namespace) -> int:
         params["sigma"] = float(np.exp(np.mean(np.log(sigmas))))
     report_extra: dict = {}
     if args.cv:
-        predictions, folds = cross_validate(prep, model, params, args.iterations, args.step)
-        report_extra["cv"] = {"by": "participants", "folds": folds,
+        predictions, folds = cross_validate(prep, model, params, args.iterations, args.step,
+                                            args.objective)
+        report_extra["cv"] = {"by": "participants", "objective": args.objective, "folds": folds,
                               "spread": _spread([f["params"] for f in folds])}
     else:
         if args.fit:
             params, log_lik = fit_model(prep, model, params, iterations=args.iterations,
-                                        step=args.step)
-            report_extra["fit"] = {**params, "sum_log_p_true": log_lik}
+                                        step=args.step, objective=args.objective)
+            report_extra["fit"] = {**params, "objective": args.objective,
+                                   OBJECTIVE_KEYS[args.objective]: log_lik}
         predictions = {model: predict(prep, model, params)}
         for name in BASELINES:
-            scale = fit_baseline(prep, name)
+            scale = fit_baseline(prep, name, objective=args.objective)
             predictions[name] = predict_baseline(prep, name, scale)
             report_extra.setdefault("baseline_params", {})[name] = scale
     report = report_for(prep, predictions, draws=args.bootstrap)
@@ -317,11 +374,12 @@ def run(args: argparse.Namespace) -> int:
         print(f"warning: {len(left_out)} episode(s) without usable gaze left out: "
               f"{', '.join(left_out)}")
     if report["warnings"]["queries_without_gaze"]:
-        print(f"warning: {report['warnings']['queries_without_gaze']:,} of {prep.num_queries:,} "
+        print(f"warning: {report['warnings']['queries_without_gaze']:,} of "
+              f"{int(np.sum(prep.lead_queries)):,} "
               "queries (event x lead) have no usable gaze before them; every model gives them "
               "its prior")
     if args.fit:
-        print(f"fitted by maximum likelihood on {len(episodes)} episode(s): "
+        print(f"fitted by maximum likelihood ({args.objective}) on {len(episodes)} episode(s): "
               + ", ".join(f"{k} {v:.4g}" for k, v in params.items() if isinstance(v, float)))
     how = "leave-one-participant-out" if args.cv else ("fitted in-sample" if args.fit else
                                                         "given parameters")

@@ -7,6 +7,10 @@ q/r matters); for ``hmm`` the hazard rate (w stays fixed: the update depends on 
 ``attention`` σ, ρ, τ_fast, τ_slow, κ and α (:data:`FIT_KEYS`). The baselines have one
 calibration parameter each, fitted on a grid. Cross-validation leaves out one participant at a
 time, so no person's data is both fitted and scored.
+
+Two objectives (:data:`OBJECTIVES`): ``leads``, Σ log p_true over the lead queries (events ×
+leads); ``over_time``, the belief the arm acts on all along the reach: Σ over events of each
+event's mean log p_true over its over-time queries (each event once, however long its interval).
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ from drake_sa.evaluation.replay import (
     DWELL_PRIORS_S,
     NEAREST_SCALES,
     Prepared,
+    over_time_events,
     predict,
     predict_baseline,
     query_scores,
@@ -62,6 +67,34 @@ def nelder_mead(f: Callable[[np.ndarray], float], x0: np.ndarray, step: float = 
     return simplex[best], float(values[best])
 
 
+OBJECTIVES = ("leads", "over_time")
+
+
+def objective_terms(prep: Prepared, objective: str, train: np.ndarray | None = None,
+                    ) -> tuple[Prepared, np.ndarray | None]:
+    """The queries an objective sums log p_true over (``prep`` with only those, ascending) and
+    their weights: ``leads``, the ``train`` lead queries, unweighted (None; the sum in the order
+    it always had); ``over_time``, the ``train`` over-time queries weighted 1/(their event's
+    count). A fit then predicts only the queries it scores."""
+    train = np.ones(prep.num_queries, dtype=bool) if train is None else train
+    if objective == "leads":
+        return prep.select(train & prep.lead_queries), None
+    if objective != "over_time":
+        raise ValueError(f"unknown objective {objective!r}; expected one of {OBJECTIVES}")
+    rows, event = over_time_events(prep)
+    if not rows.size:
+        raise ValueError("the over_time objective needs over-time queries (prepare's "
+                         "over_time_step > 0)")
+    weight = 1.0 / np.bincount(event)[event]
+    keep = train[rows]
+    return prep.select(rows[keep]), weight[keep]
+
+
+def objective_value(log_p: np.ndarray, weight: np.ndarray | None) -> float:
+    """Σ log p_true (an objective's queries', :func:`objective_terms`), weighted if so."""
+    return float(np.sum(log_p) if weight is None else np.sum(log_p * weight))
+
+
 #: The parameters each model's fit moves (in logs); the others stay as given.
 FIT_KEYS = {"attention": ("sigma", "elsewhere_ratio", "tau_fast_s", "tau_slow_s", "kappa_slow",
                           "alpha_s"),
@@ -69,10 +102,12 @@ FIT_KEYS = {"attention": ("sigma", "elsewhere_ratio", "tau_fast_s", "tau_slow_s"
 
 
 def fit_model(prep: Prepared, model: str, start: Mapping, train: np.ndarray | None = None,
-              iterations: int = 300, step: float = 0.3) -> tuple[dict, float]:
-    """Maximum likelihood: the parameters maximising Σ log p_true over the ``train`` queries
-    (bool (Q,), default all), by Nelder–Mead in log parameters from ``start``; (params, Σ)."""
-    train = np.ones(prep.num_queries, dtype=bool) if train is None else train
+              iterations: int = 300, step: float = 0.3, objective: str = "leads",
+              ) -> tuple[dict, float]:
+    """Maximum likelihood: the parameters maximising the objective's Σ log p_true
+    (:func:`objective_terms`) over the ``train`` queries (bool (Q,), default all), by
+    Nelder–Mead in log parameters from ``start``; (params, Σ)."""
+    scored, weight = objective_terms(prep, objective, train)
     keys = FIT_KEYS[model]
 
     def unpack(x: np.ndarray) -> dict:
@@ -81,8 +116,8 @@ def fit_model(prep: Prepared, model: str, start: Mapping, train: np.ndarray | No
     def loss(x: np.ndarray) -> float:
         if np.any(np.abs(x) > 30):
             return math.inf
-        _, log_p = query_scores(prep, predict(prep, model, unpack(x)))
-        value = -float(np.sum(log_p[train]))
+        _, log_p = query_scores(scored, predict(scored, model, unpack(x)))
+        value = -objective_value(log_p, weight)
         return value if np.isfinite(value) else math.inf
 
     x, value = nelder_mead(loss, np.log([float(start[k]) for k in keys]), step=step,
@@ -90,11 +125,12 @@ def fit_model(prep: Prepared, model: str, start: Mapping, train: np.ndarray | No
     return unpack(x), -value
 
 
-def fit_baseline(prep: Prepared, name: str, train: np.ndarray | None = None) -> float:
-    """The baseline's calibration parameter maximising Σ log p_true over ``train`` (a grid)."""
-    train = np.ones(prep.num_queries, dtype=bool) if train is None else train
+def fit_baseline(prep: Prepared, name: str, train: np.ndarray | None = None,
+                 objective: str = "leads") -> float:
+    """The baseline's calibration parameter maximising the objective over ``train`` (a grid)."""
+    scored, weight = objective_terms(prep, objective, train)
     grid = NEAREST_SCALES if name == "last_gaze_nearest" else DWELL_PRIORS_S
-    totals = [float(np.sum(query_scores(prep, predict_baseline(prep, name, s))[1][train]))
+    totals = [objective_value(query_scores(scored, predict_baseline(scored, name, s))[1], weight)
               for s in grid]
     return float(grid[int(np.argmax(totals))])
 
@@ -106,19 +142,20 @@ def participant_folds(prep: Prepared) -> list[tuple[str, np.ndarray]]:
 
 
 def cross_validate(prep: Prepared, model: str, start: Mapping, iterations: int = 300,
-                   step: float = 0.3) -> tuple[dict[str, np.ndarray], list[dict]]:
+                   step: float = 0.3, objective: str = "leads",
+                   ) -> tuple[dict[str, np.ndarray], list[dict]]:
     """Leave-one-participant-out predictions (Q, G) of the model and of each baseline, each fold
-    fitted on the other participants from ``start`` (Nelder–Mead's first step ``step`` in log
-    parameters; small when ``start`` is already a fit on all of them); and per fold
-    {participant, model params, baseline params}."""
+    fitted (to ``objective``) on the other participants from ``start`` (Nelder–Mead's first
+    step ``step`` in log parameters; small when ``start`` is already a fit on all of them); and
+    per fold {participant, model params, baseline params}."""
     out = {name: np.zeros(prep.candidates.shape) for name in (model,) + BASELINES}
     folds = []
     for pid, test in participant_folds(prep):
-        params, _ = fit_model(prep, model, start, ~test, iterations, step)
+        params, _ = fit_model(prep, model, start, ~test, iterations, step, objective)
         out[model][test] = predict(prep, model, params)[test]
         record = {"participant": pid, "params": params}
         for name in BASELINES:
-            scale = fit_baseline(prep, name, ~test)
+            scale = fit_baseline(prep, name, ~test, objective)
             out[name][test] = predict_baseline(prep, name, scale)[test]
             record[name] = scale
         folds.append(record)

@@ -16,6 +16,16 @@ from its own time), so an object grasped at t — unknown from t on — is still
 lead 0. Scores per lead: accuracy (argmax; a k-way tie at the top that includes the goal counts
 1/k), the mean log p of the goal, chance (the mean of 1/candidates), ECE of the top probability.
 
+The belief drives the arm at every moment of a reach, not only at the leads, so ``prepare`` can
+also add over-time queries (``over_time_step``): every step back from each grasp to the start of
+its interval (the previous grasp; the episode's first gaze sample for the first grasp), tagged
+with lead index :data:`OVER_TIME` and their phase (elapsed share of the interval). They come
+after every lead query and are computed query by query as the lead ones are, so the lead
+queries' predictions do not change. :func:`over_time_report` scores them: per event the mean
+over its queries (log p of the goal, Brier score, accuracy), then the mean over events (each
+event once, however long its interval), also by quarter of the phase; ECE over all of them; and
+how sure the belief got in the first :data:`EARLY_S` of an interval (the early peak).
+
 Long episodes: the engine holds (E, T, G) distances (T the longest episode's samples) and walks
 time in chunks, keeping each model's state only at the queries' samples, so a 2,000,000-sample
 episode with a few objects needs ~250 MB; past SEQUENTIAL_MAX_T samples the linear recurrences
@@ -52,6 +62,17 @@ from drake_sa.gaze.likelihood import DEFAULT_SIGMA_DEG, frame_log_likelihood, si
 from drake_sa.trackers.episodes import Episode
 
 DEFAULT_LEADS = (0.0, 0.25, 0.5, 1.0, 2.0)
+#: ``drake-sa replay``'s spacing of the over-time queries [s].
+DEFAULT_OVER_TIME_STEP_S = 0.1
+#: The lead index (q_lead) of an over-time query.
+OVER_TIME = -1
+#: Over-time scores are also given per quarter of the interval (by phase).
+QUARTERS = 4
+#: The early peak: the top probability over the first EARLY_S of each interval [s].
+EARLY_S = 0.2
+#: Over-time query times and the early window are compared within this much of a step or a
+#: second, so that 1.0 − 8 × 0.1 (0.19999999999999996) still reaches a start at 0.2.
+TIME_TOLERANCE = 1e-9
 
 #: Pupil Core's default 1280×720 world camera (Pupil Labs' calibration): fx ≈ 829, fy ≈ 800.
 PUPIL_WORLD_K = np.array([[829.0, 0.0, 640.0], [0.0, 800.0, 360.0], [0.0, 0.0, 1.0]])
@@ -82,11 +103,14 @@ DWELL_RADIUS_SIGMAS = 2.0
 #: Grids of the baselines' one calibration parameter each (fitted on the training events).
 NEAREST_SCALES = np.geomspace(0.5, 20.0, 41)     # × the unit's default σ
 DWELL_PRIORS_S = np.geomspace(1e-3, 3.0, 41)
+#: Over-time dwell: at most this many gaze samples' distances at once (a block of queries).
+DWELL_BLOCK_ROWS = 1 << 15
 
 
 @dataclasses.dataclass(frozen=True)
 class Prepared:
-    """Episodes padded to T samples and G objects, and their Q = events × leads queries.
+    """Episodes padded to T samples and G objects, and their Q queries: events × leads, then
+    the over-time ones.
 
     Per episode (E,): name, participant, units, sigma (episode.json's, else the unit's
     default), default sigma of the unit; exists (E, G). Per sample (E, T[, G]): dist to each
@@ -95,7 +119,10 @@ class Prepared:
     sample (the last sample at or before t_q, −1: none), age t_q − t(sample), candidates (Q, G),
     true (object index), near_dist (Q, G) distance from the last confident sample to each
     candidate (inf: unknown or none), dwell (Q, G) seconds of confident samples within the dwell
-    radius of each candidate (nearest) in the last DWELL_WINDOW_S.
+    radius of each candidate (nearest) in the last DWELL_WINDOW_S. Over-time queries (q_lead
+    OVER_TIME, after every lead query) have q_elapsed, t_q − the interval's start [s], and
+    q_phase, that over the interval's length (1 for an interval of length 0); both NaN for the
+    lead queries. over_time_step: their spacing (0: none).
     """
 
     names: tuple[str, ...]
@@ -117,11 +144,32 @@ class Prepared:
     true: np.ndarray
     near_dist: np.ndarray
     dwell: np.ndarray
+    q_elapsed: np.ndarray
+    q_phase: np.ndarray
+    over_time_step: float
 
     @property
     def num_queries(self) -> int:
         """Q."""
         return int(self.q_episode.size)
+
+    @property
+    def lead_queries(self) -> np.ndarray:
+        """(Q,) bool: the queries at the leads."""
+        return self.q_lead >= 0
+
+    @property
+    def over_time_queries(self) -> np.ndarray:
+        """(Q,) bool: the over-time queries."""
+        return self.q_lead == OVER_TIME
+
+    def select(self, rows: np.ndarray) -> Prepared:
+        """The same episodes with only the queries ``rows`` (indices or a bool mask), in their
+        order: a fit that scores some queries predicts only those (each query's prediction is
+        its own, so they come out the same)."""
+        fields = ("q_episode", "q_event", "q_lead", "q_sample", "q_age", "candidates", "true",
+                  "near_dist", "dwell", "q_elapsed", "q_phase")
+        return dataclasses.replace(self, **{f: getattr(self, f)[rows] for f in fields})
 
 
 def _sample_durations(t: np.ndarray) -> np.ndarray:
@@ -143,11 +191,99 @@ def _distances(ep: Episode, out: np.ndarray, rows: int = 1 << 18) -> None:
             out[a:a + rows, g] = np.linalg.norm(where - xy, axis=-1)
 
 
+def over_time_times(event_t: np.ndarray, first_t: float, step: float,
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One episode's over-time query times: t = grasp − k·step for k = 0, 1, … while t is at or
+    after the interval's start (the previous grasp; ``first_t``, the first gaze sample, for the
+    first grasp), within TIME_TOLERANCE of a step, and never before the start (1.0 − 8 × 0.1
+    is 0.2 here, not 0.19999999999999996, which would precede a first sample at 0.2). A grasp
+    before its start has none. (event index, t, interval start), ascending in time per event."""
+    event_t = np.asarray(event_t, dtype=float)
+    starts = np.concatenate([[first_t], event_t[:-1]])
+    length = event_t - starts
+    count = np.where(length >= 0.0, np.floor(length / step + TIME_TOLERANCE), -1).astype(np.int64) + 1
+    event = np.repeat(np.arange(event_t.size), count)
+    first_of_event = np.repeat(np.cumsum(count) - count, count)
+    k = np.repeat(count - 1, count) - (np.arange(event.size) - first_of_event)   # descending
+    return event, np.maximum(event_t[event] - k * step, starts[event]), starts[event]
+
+
+def _over_time_dwell(ep: Episode, good: np.ndarray, durations: np.ndarray, where: np.ndarray,
+                     first: np.ndarray, last: np.ndarray, radius: float) -> np.ndarray:
+    """most_dwelled's dwell (n, g) for queries ascending in time with candidate positions
+    ``where`` (n, g, 2) (NaN: not a candidate or unknown) and windows good[first:last]: the lead
+    queries' sum, by prefix sums over runs of queries that share ``where`` (one per interval
+    when objects stand still), at most DWELL_BLOCK_ROWS samples at a time, so it costs about one
+    pass over the gaze rather than one window per query. Equal to the per-query sums to
+    rounding."""
+    n, g = where.shape[:2]
+    dwell = np.zeros((n, g))
+    same = np.all((where[1:] == where[:-1]) | (np.isnan(where[1:]) & np.isnan(where[:-1])),
+                  axis=(1, 2))
+    runs = np.split(np.arange(n), np.flatnonzero(~same) + 1)
+    for run in runs:
+        a, stop = int(run[0]), int(run[-1]) + 1
+        while a < stop:
+            lo = int(first[a])
+            b = max(a + 1, int(np.searchsorted(last[a:stop], lo + DWELL_BLOCK_ROWS, side="right")) + a)
+            hi = int(last[b - 1])
+            window = good[lo:hi]
+            d = np.linalg.norm(where[a][None] - ep.gaze_xy[window][:, None], axis=-1)
+            d = np.where(np.isfinite(d), d, np.inf)
+            nearest = np.argmin(d, axis=1)
+            close = d[np.arange(window.size), nearest] <= radius
+            votes = np.zeros((window.size + 1, g))
+            votes[np.arange(window.size) + 1, nearest] = np.where(
+                close, np.minimum(durations[window], 0.1), 0.0)
+            cum = np.cumsum(votes, axis=0)
+            dwell[a:b] = cum[last[a:b] - lo] - cum[first[a:b] - lo]
+            a = b
+    return dwell
+
+
+def _over_time_queries(ep: Episode, e: int, step: float, cands_of: np.ndarray, good: np.ndarray,
+                       durations: np.ndarray, unit_sigma: float) -> dict[str, np.ndarray]:
+    """Episode ``e``'s over-time queries, the arrays of :class:`Prepared` for them, vectorised
+    over the queries (the lead queries' definitions); ``cands_of`` (events, G) its events'
+    candidates."""
+    if not ep.gaze_t.size or not ep.num_events:
+        return {}
+    g, num_g = len(ep.objects), cands_of.shape[1]
+    event, t_q, start = over_time_times(ep.event_t, float(ep.gaze_t[0]), step)
+    length = ep.event_t[event] - start
+    elapsed = t_q - start
+    cands = cands_of[event]
+    s = np.searchsorted(ep.gaze_t, t_q, side="right") - 1
+    t_good = ep.gaze_t[good]
+    last = np.searchsorted(t_good, t_q, side="right")
+    first = np.searchsorted(t_good, t_q - DWELL_WINDOW_S, side="right")
+    # just before t_q, an object's first row from its own time (the interval's start is often
+    # the first gaze sample, where an episode's fixed objects begin)
+    before, at = ep.positions_at(t_q - LOOKUP_EPS_S), ep.positions_at(t_q)
+    where = np.where(cands[:, :g, None], np.where(np.isfinite(before), before, at), np.nan)
+    near = np.full((t_q.size, num_g), np.inf)
+    dwell = np.zeros((t_q.size, num_g))
+    if good.size:
+        d_last = np.linalg.norm(where - ep.gaze_xy[good[np.maximum(last - 1, 0)]][:, None],
+                                axis=-1)
+        near[:, :g] = np.where((last > 0)[:, None] & np.isfinite(d_last), d_last, np.inf)
+        dwell[:, :g] = _over_time_dwell(ep, good, durations, where, first, last,
+                                        DWELL_RADIUS_SIGMAS * unit_sigma)
+    return {"episode": np.full(t_q.size, e), "event": event, "lead": np.full(t_q.size, OVER_TIME),
+            "sample": s, "age": np.where(s >= 0, t_q - ep.gaze_t[np.maximum(s, 0)], 0.0),
+            "cands": cands, "true": ep.event_object[event], "near": near, "dwell": dwell,
+            "elapsed": elapsed,
+            "phase": np.divide(elapsed, length, out=np.ones(t_q.size), where=length > 0.0)}
+
+
 def prepare(episodes: Sequence[Episode], leads: Sequence[float] = DEFAULT_LEADS,
             min_confidence: float = DEFAULT_MIN_CONFIDENCE,
-            sigmas: Sequence[float] | None = None) -> Prepared:
+            sigmas: Sequence[float] | None = None, over_time_step: float = 0.0) -> Prepared:
     """The :class:`Prepared` arrays of the episodes (σ per episode: ``sigmas``, else episode.json's,
-    else the unit's default)."""
+    else the unit's default), with over-time queries every ``over_time_step`` seconds (0: none;
+    ``drake-sa replay`` asks for DEFAULT_OVER_TIME_STEP_S)."""
+    if not (np.isfinite(over_time_step) and over_time_step >= 0.0):
+        raise ValueError(f"over_time_step must be >= 0 seconds, got {over_time_step}")
     leads = np.asarray(leads, dtype=float)
     num_e = len(episodes)
     num_t = max([ep.gaze_t.size for ep in episodes] + [1])
@@ -158,6 +294,7 @@ def prepare(episodes: Sequence[Episode], leads: Sequence[float] = DEFAULT_LEADS,
     exists = np.zeros((num_e, num_g), dtype=bool)
     q: dict[str, list] = {k: [] for k in ("episode", "event", "lead", "sample", "age", "cands",
                                           "true", "near", "dwell")}
+    over_time: list[dict[str, np.ndarray]] = []
     for e, ep in enumerate(episodes):
         n, g = ep.gaze_t.size, len(ep.objects)
         exists[e, :g] = True
@@ -170,8 +307,9 @@ def prepare(episodes: Sequence[Episode], leads: Sequence[float] = DEFAULT_LEADS,
             _distances(ep, dist[e, :n, :g])
             ok[e, good] = np.any(np.isfinite(dist[e, :n, :g]), axis=1)[good]
         t_good = ep.gaze_t[good]
+        cands_of = np.zeros((ep.num_events, num_g), dtype=bool)
         for k in range(ep.num_events):
-            cands = np.zeros(num_g, dtype=bool)
+            cands = cands_of[k]
             cands[ep.candidates(k)] = True
             t_q = ep.event_t[k] - leads
             positions = ep.positions_at(t_q - LOOKUP_EPS_S)                       # (L, g, 2)
@@ -198,6 +336,21 @@ def prepare(episodes: Sequence[Episode], leads: Sequence[float] = DEFAULT_LEADS,
                         weight = np.minimum(durations[window], 0.1)
                         np.add.at(dwell, nearest[close], weight[close])
                 q["near"].append(near), q["dwell"].append(dwell)
+        if over_time_step > 0.0:
+            over_time.append(_over_time_queries(ep, e, over_time_step, cands_of, good, durations,
+                                                unit_sigma))
+    num_leads = len(q["episode"])
+    extra = {k: np.concatenate([ot[k] for ot in over_time if ot] or [np.empty(0)])
+             for k in ("episode", "event", "lead", "sample", "age", "true", "elapsed", "phase")}
+    for k in ("cands", "near", "dwell"):
+        extra[k] = np.concatenate([ot[k] for ot in over_time if ot]
+                                  or [np.empty((0, num_g), dtype=bool if k == "cands" else float)])
+
+    def column(key: str, dtype: type) -> np.ndarray:
+        return np.concatenate([np.asarray(q[key], dtype=dtype), extra[key].astype(dtype)])
+
+    def table(key: str) -> np.ndarray:
+        return np.concatenate([np.asarray(q[key]).reshape(-1, num_g), extra[key]])
     sig = np.array([float(s) for s in sigmas] if sigmas is not None else
                    [ep.sigma if ep.sigma is not None else DEFAULT_SIGMA[ep.units] for ep in episodes])
     return Prepared(
@@ -205,11 +358,13 @@ def prepare(episodes: Sequence[Episode], leads: Sequence[float] = DEFAULT_LEADS,
         units=tuple(ep.units for ep in episodes), sigma=sig,
         unit_sigma=np.array([DEFAULT_SIGMA[ep.units] for ep in episodes]), exists=exists,
         dist=dist, ok=ok, dt=dt, leads=leads,
-        q_episode=np.asarray(q["episode"], dtype=np.int64), q_event=np.asarray(q["event"], dtype=np.int64),
-        q_lead=np.asarray(q["lead"], dtype=np.int64), q_sample=np.asarray(q["sample"], dtype=np.int64),
-        q_age=np.asarray(q["age"], dtype=float), candidates=np.asarray(q["cands"]).reshape(-1, num_g),
-        true=np.asarray(q["true"], dtype=np.int64), near_dist=np.asarray(q["near"]).reshape(-1, num_g),
-        dwell=np.asarray(q["dwell"]).reshape(-1, num_g))
+        q_episode=column("episode", np.int64), q_event=column("event", np.int64),
+        q_lead=column("lead", np.int64), q_sample=column("sample", np.int64),
+        q_age=column("age", float), candidates=table("cands"), true=column("true", np.int64),
+        near_dist=table("near"), dwell=table("dwell"),
+        q_elapsed=np.concatenate([np.full(num_leads, np.nan), extra["elapsed"]]),
+        q_phase=np.concatenate([np.full(num_leads, np.nan), extra["phase"]]),
+        over_time_step=float(over_time_step))
 
 
 def evidence_counts(prep: Prepared) -> np.ndarray:
@@ -219,12 +374,14 @@ def evidence_counts(prep: Prepared) -> np.ndarray:
     return np.sum(prep.ok & (prep.dt > 0.0), axis=1)
 
 
-def queries_without_gaze(prep: Prepared) -> int:
-    """Queries (event × lead) with no sample of evidence at or before t − L: every model can
-    only give its prior there (uniform over the candidates)."""
+def queries_without_gaze(prep: Prepared, over_time: bool = False) -> int:
+    """Queries (event × lead; with ``over_time``, the over-time ones) with no sample of evidence
+    at or before the query time: every model can only give its prior there (uniform over the
+    candidates)."""
     evidence = np.cumsum(prep.ok & (prep.dt > 0.0), axis=1)
     s = np.maximum(prep.q_sample, 0)
-    return int(np.sum((prep.q_sample < 0) | (evidence[prep.q_episode, s] == 0)))
+    none = (prep.q_sample < 0) | (evidence[prep.q_episode, s] == 0)
+    return int(np.sum(none & (prep.over_time_queries if over_time else prep.lead_queries)))
 
 
 # The time axis -------------------------------------------------------------------------------
@@ -455,10 +612,98 @@ def _lead_key(lead: float) -> str:
     return f"{lead:g}"
 
 
+def _bins(conf: np.ndarray, acc: np.ndarray, counts: np.ndarray) -> dict:
+    return {"confidence": _nan_to_none(conf), "accuracy": _nan_to_none(acc),
+            "count": counts.astype(int).tolist()}
+
+
+def over_time_events(prep: Prepared) -> tuple[np.ndarray, np.ndarray]:
+    """The over-time queries' rows (n,) and, per row, its event's index among the events that
+    have any (0 … m − 1, in query order), the unit every over-time figure averages within first."""
+    rows = np.flatnonzero(prep.over_time_queries)
+    key = prep.q_episode[rows] * (int(prep.q_event.max(initial=0)) + 1) + prep.q_event[rows]
+    return rows, np.unique(key, return_inverse=True)[1].reshape(-1)
+
+
+def event_means(event: np.ndarray, values: np.ndarray, num_events: int) -> np.ndarray:
+    """The mean of ``values`` (n,) within each event (NaN for an event without any): each event
+    then counts once, however long its interval."""
+    counts = np.bincount(event, minlength=num_events)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.bincount(event, weights=values, minlength=num_events) / counts
+
+
+def brier_scores(prep: Prepared, p: np.ndarray) -> np.ndarray:
+    """Brier score per query (Q,), Σ over its candidates of (p_g − [g = true])²: 0 is certainty
+    on the goal, 2 certainty on another, 1 − 1/n the uniform belief over n candidates."""
+    truth = np.zeros(p.shape)
+    truth[np.arange(prep.num_queries), prep.true] = 1.0
+    return np.sum(np.where(prep.candidates, (p - truth) ** 2, 0.0), axis=1)
+
+
+def quarters(phase: np.ndarray) -> np.ndarray:
+    """The quarter (0 … QUARTERS − 1) of each phase in [0, 1]; the grasp itself (1) is in the
+    last."""
+    return np.minimum((phase * QUARTERS).astype(np.int64), QUARTERS - 1)
+
+
+def early_peaks(prep: Prepared, p: np.ndarray, rows: np.ndarray, event: np.ndarray,
+                num_events: int) -> np.ndarray:
+    """Per event, the largest probability of any candidate at the over-time queries in the first
+    EARLY_S of its interval (the interval's start included, so never empty when the event has
+    queries): how sure the belief got before there was much to be sure from."""
+    early = prep.q_elapsed[rows] <= EARLY_S + TIME_TOLERANCE
+    peak = np.full(num_events, -np.inf)
+    np.maximum.at(peak, event[early], np.max(p[rows[early]], axis=1))
+    return np.where(np.isfinite(peak), peak, np.nan)
+
+
+def over_time_report(prep: Prepared, p: np.ndarray, credit: np.ndarray, log_p: np.ndarray,
+                     draws: int = 2000, seed: int = 0) -> dict:
+    """One model's scores over time: the mean over events of each event's mean over its
+    over-time queries of log p(true), Brier score and accuracy (argmax credit), each with its
+    bootstrap interval over participants, overall and per quarter of the phase; ECE and the
+    reliability bins over all over-time queries (and per quarter); the early peak's mean and
+    90th percentile over events."""
+    rows, event = over_time_events(prep)
+    num_events = int(event.max(initial=-1)) + 1
+    groups = np.array(prep.participants)[prep.q_episode[rows]]
+    event_groups = np.empty(num_events, dtype=groups.dtype)
+    event_groups[event] = groups
+    brier = brier_scores(prep, p)
+    quarter = quarters(prep.q_phase[rows])
+    scores = {"log_p_true": log_p[rows], "brier": brier[rows], "accuracy": credit[rows]}
+    out: dict = {}
+
+    def summarise(which: np.ndarray) -> dict:
+        figures = {}
+        for name, values in scores.items():
+            means = event_means(event[which], values[which], num_events)
+            has = np.isfinite(means)
+            est, lo, hi = (bootstrap_means(means[has], event_groups[has], draws, seed)
+                           if np.any(has) else (math.nan, math.nan, math.nan))
+            figures[name], figures[f"{name}_ci"] = est, [lo, hi]
+        ece, conf, acc, counts = reliability(p[rows[which]], credit[rows[which]])
+        figures["ece"] = ece if np.any(which) else math.nan
+        figures["reliability"] = _bins(conf, acc, counts)
+        return figures
+
+    out.update(summarise(np.ones(rows.size, dtype=bool)))
+    out["by_quarter"] = [summarise(quarter == k) for k in range(QUARTERS)]
+    peaks = early_peaks(prep, p, rows, event, num_events)
+    peaks = peaks[np.isfinite(peaks)]
+    out["early_peak_mean"] = float(np.mean(peaks)) if peaks.size else math.nan
+    out["early_peak_p90"] = float(np.percentile(peaks, 90)) if peaks.size else math.nan
+    return out
+
+
 def report_for(prep: Prepared, predictions: Mapping[str, np.ndarray], draws: int = 2000,
                seed: int = 0) -> dict:
     """Per model and lead: accuracy and mean log p_true with bootstrap intervals over
-    participants, ECE and the reliability bins; and chance per lead."""
+    participants, ECE and the reliability bins; and chance per lead. With over-time queries,
+    per model ``over_time`` (:func:`over_time_report`), and a top-level ``over_time`` with the
+    step, the counts and chance (the uniform belief's accuracy, log p and Brier, per event then
+    over events)."""
     groups = np.array(prep.participants)[prep.q_episode]
     chance = 1.0 / prep.candidates.sum(axis=1)
     out: dict = {"events": int(np.sum(prep.q_lead == 0)), "leads_s": [float(v) for v in prep.leads],
@@ -477,10 +722,20 @@ def report_for(prep: Prepared, predictions: Mapping[str, np.ndarray], draws: int
             per["accuracy"][key], per["accuracy_ci"][key] = a[0], [a[1], a[2]]
             per["mean_log_p_true"][key], per["mean_log_p_true_ci"][key] = lp[0], [lp[1], lp[2]]
             per["ece"][key] = ece
-            per["reliability"][key] = {"confidence": _nan_to_none(conf),
-                                       "accuracy": _nan_to_none(acc),
-                                       "count": counts.astype(int).tolist()}
+            per["reliability"][key] = _bins(conf, acc, counts)
+        if np.any(prep.over_time_queries):
+            per["over_time"] = over_time_report(prep, p, credit, log_p, draws, seed)
         out["models"][name] = per
+    if np.any(prep.over_time_queries):
+        rows, event = over_time_events(prep)
+        num_events = int(event.max()) + 1
+        n = prep.candidates[rows].sum(axis=1)
+        out["over_time"] = {
+            "step_s": prep.over_time_step, "queries": int(rows.size), "events": num_events,
+            "queries_without_gaze": queries_without_gaze(prep, over_time=True),
+            "chance": {"accuracy": float(np.mean(event_means(event, 1.0 / n, num_events))),
+                       "log_p_true": float(np.mean(event_means(event, -np.log(n), num_events))),
+                       "brier": float(np.mean(event_means(event, 1.0 - 1.0 / n, num_events)))}}
     return out
 
 
@@ -489,11 +744,12 @@ def _nan_to_none(values: np.ndarray) -> list:
 
 
 def per_event_rows(prep: Prepared, objects: Sequence[Sequence[str]], p: np.ndarray) -> list[list]:
-    """Rows (episode, event, lead, true, predicted, p_true) of every query."""
+    """Rows (episode, event, lead, true, predicted, p_true) of every lead query (the over-time
+    ones are ten times as many and scored in the report)."""
     credit, log_p = query_scores(prep, p)
     best = np.argmax(np.where(prep.candidates, p, -np.inf), axis=1)
     rows = []
-    for q in range(prep.num_queries):
+    for q in np.flatnonzero(prep.lead_queries):
         names = objects[prep.q_episode[q]]
         rows.append([prep.names[prep.q_episode[q]], int(prep.q_event[q]),
                      float(prep.leads[prep.q_lead[q]]), names[prep.true[q]], names[best[q]],
