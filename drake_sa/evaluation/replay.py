@@ -201,7 +201,8 @@ def over_time_times(event_t: np.ndarray, first_t: float, step: float,
     event_t = np.asarray(event_t, dtype=float)
     starts = np.concatenate([[first_t], event_t[:-1]])
     length = event_t - starts
-    count = np.where(length >= 0.0, np.floor(length / step + TIME_TOLERANCE), -1).astype(np.int64) + 1
+    steps = np.floor(length / step + TIME_TOLERANCE)
+    count = np.where(length >= 0.0, steps + 1, 0).astype(np.int64)
     event = np.repeat(np.arange(event_t.size), count)
     first_of_event = np.repeat(np.cumsum(count) - count, count)
     k = np.repeat(count - 1, count) - (np.arange(event.size) - first_of_event)   # descending
@@ -225,7 +226,7 @@ def _over_time_dwell(ep: Episode, good: np.ndarray, durations: np.ndarray, where
         a, stop = int(run[0]), int(run[-1]) + 1
         while a < stop:
             lo = int(first[a])
-            b = max(a + 1, int(np.searchsorted(last[a:stop], lo + DWELL_BLOCK_ROWS, side="right")) + a)
+            b = a + max(1, int(np.searchsorted(last[a:stop], lo + DWELL_BLOCK_ROWS, side="right")))
             hi = int(last[b - 1])
             window = good[lo:hi]
             d = np.linalg.norm(where[a][None] - ep.gaze_xy[window][:, None], axis=-1)
@@ -642,9 +643,10 @@ def brier_scores(prep: Prepared, p: np.ndarray) -> np.ndarray:
 
 
 def quarters(phase: np.ndarray) -> np.ndarray:
-    """The quarter (0 … QUARTERS − 1) of each phase in [0, 1]; the grasp itself (1) is in the
-    last."""
-    return np.minimum((phase * QUARTERS).astype(np.int64), QUARTERS - 1)
+    """The quarter (0 … QUARTERS − 1) of each phase in [0, 1], within TIME_TOLERANCE (a query
+    a quarter of the way in by decimal arithmetic, 0.4 s into 0.2–1.0 s, is in the second even
+    though 1.0 − 6 × 0.1 rounds below 0.4); the grasp itself (1) is in the last."""
+    return np.minimum(np.floor(phase * QUARTERS + TIME_TOLERANCE).astype(np.int64), QUARTERS - 1)
 
 
 def early_peaks(prep: Prepared, p: np.ndarray, rows: np.ndarray, event: np.ndarray,
