@@ -357,6 +357,8 @@ COMMANDS: dict[str, Run | Check] = {
     "attention_params.json": Check(
         "needs the GAIPAT episodes; about 50 s; would overwrite attention_params.json"),
     "time drake-sa replay episodes/gaipat/*": Check("needs the GAIPAT episodes"),
+    "drake-sa replay episodes/gaipat/* --model kalman": Check(
+        "needs the GAIPAT episodes; about 4 s"),
     "drake-sa replay": Check("names the subcommand (the attention model is its default)",
                              names_only=True),
     "scripts/time-gaze-likelihood 10": Run(
