@@ -20,8 +20,8 @@ The belief drives the arm at every moment of a reach, not only at the leads, so 
 also add over-time queries (``over_time_step``): every step back from each grasp to the start of
 its interval (the previous grasp; the episode's first gaze sample for the first grasp), tagged
 with lead index :data:`OVER_TIME` and their phase (elapsed share of the interval). They come
-after every lead query and are computed query by query as the lead ones are, so the lead
-queries' predictions do not change. :func:`over_time_report` scores them: per event the mean
+after every lead query, and every query's prediction is its own, so the lead queries' results
+are those without them, bit for bit. :func:`over_time_report` scores them: per event the mean
 over its queries (log p of the goal, Brier score, accuracy), then the mean over events (each
 event once, however long its interval), also by quarter of the phase; ECE over all of them; and
 how sure the belief got in the first :data:`EARLY_S` of an interval (the early peak).
@@ -213,8 +213,8 @@ def _over_time_dwell(ep: Episode, good: np.ndarray, durations: np.ndarray, where
                      first: np.ndarray, last: np.ndarray, radius: float) -> np.ndarray:
     """most_dwelled's dwell (n, g) for queries ascending in time with candidate positions
     ``where`` (n, g, 2) (NaN: not a candidate or unknown) and windows good[first:last]: the lead
-    queries' sum, by prefix sums over runs of queries that share ``where`` (one per interval
-    when objects stand still), at most DWELL_BLOCK_ROWS samples at a time, so it costs about one
+    queries' sum, by prefix sums over runs of queries that share ``where`` (an interval's, when
+    its objects stand still), at most DWELL_BLOCK_ROWS samples at a time, so it costs about one
     pass over the gaze rather than one window per query. Equal to the per-query sums to
     rounding."""
     n, g = where.shape[:2]
@@ -652,8 +652,8 @@ def quarters(phase: np.ndarray) -> np.ndarray:
 def early_peaks(prep: Prepared, p: np.ndarray, rows: np.ndarray, event: np.ndarray,
                 num_events: int) -> np.ndarray:
     """Per event, the largest probability of any candidate at the over-time queries in the first
-    EARLY_S of its interval (the interval's start included, so never empty when the event has
-    queries): how sure the belief got before there was much to be sure from."""
+    EARLY_S of its interval, the start included (NaN without one: a step over EARLY_S can miss
+    the window): how sure the belief got before there was much to be sure from."""
     early = prep.q_elapsed[rows] <= EARLY_S + TIME_TOLERANCE
     peak = np.full(num_events, -np.inf)
     np.maximum.at(peak, event[early], np.max(p[rows[early]], axis=1))
