@@ -359,6 +359,9 @@ COMMANDS: dict[str, Run | Check] = {
     "time drake-sa replay episodes/gaipat/*": Check("needs the GAIPAT episodes"),
     "drake-sa replay episodes/gaipat/* --model kalman": Check(
         "needs the GAIPAT episodes; about 4 s"),
+    "drake-sa replay episodes/gaipat/* --cv participants --model attention --iterations 150 "
+    "--step 0.1 --objective over_time": Check(
+        "needs the GAIPAT episodes; 21 fits, about 30 min"),
     "drake-sa replay": Check("names the subcommand (the attention model is its default)",
                              names_only=True),
     "scripts/time-gaze-likelihood 10": Run(

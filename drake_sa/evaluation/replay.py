@@ -28,10 +28,10 @@ how sure the belief got in the first :data:`EARLY_S` of an interval (the early p
 
 Long episodes: the engine holds (E, T, G) distances (T the longest episode's samples) and walks
 time in chunks, keeping each model's state only at the queries' samples, so a 2,000,000-sample
-episode with a few objects needs ~250 MB; past SEQUENTIAL_MAX_T samples the linear recurrences
-(attention, Kalman) run blocked (:func:`drake_sa.gaze.filters.affine_scan`), ~2√T Python steps
-rather than T (equal to the stepwise ones to rounding); up to it, the arithmetic is the stepwise
-one, bit for bit. The HMM (its probability floor is not linear) steps through every sample.
+episode with a few objects needs ~250 MB (~300 MB with over-time queries every 0.1 s); past
+SEQUENTIAL_MAX_T samples the linear recurrences (attention, Kalman) run blocked
+(:func:`drake_sa.gaze.filters.affine_scan`), ~2√T Python steps rather than T (equal to the
+stepwise ones to rounding); up to it, the arithmetic is the stepwise one, bit for bit. The HMM (its probability floor is not linear) steps through every sample.
 :func:`evidence_counts` and :func:`queries_without_gaze` count what carries no evidence
 (``drake-sa replay`` leaves episodes without any out and reports both counts).
 """
