@@ -231,12 +231,13 @@ class GazeConfig:
     sigma_deg: float = 2.5
     #: Pupil's own tools drop samples below this confidence.
     min_confidence: float = 0.6
-    #: Smoothing over frames: "attention" (soft dwell votes fitted on real people's grasps,
-    #: drake_sa.gaze.attention, the evidence `drake-sa replay` scores; σ = atan(σ_cm / 63 cm) of
-    #: its fitted table-plane σ, about 2.3°), "kalman" (the paper's), "hmm" (discrete Bayes with
-    #: a hazard), "fixation_bayes" (Bayes with each fixation as evidence, on attention's votes:
-    #: drake_sa.gaze.fixation_bayes) or "last_frame" (no smoothing).
-    filter: str = "attention"
+    #: Smoothing over frames: "fixation_bayes" (Bayes with each fixation as evidence, on the
+    #: attention model's votes: drake_sa.gaze.fixation_bayes; the default, because its belief
+    #: does not jump to whatever is glanced at), "attention" (soft dwell votes fitted on real
+    #: people's grasps, drake_sa.gaze.attention, replay's default; σ = atan(σ_cm / 63 cm) of its
+    #: fitted table-plane σ, about 2.3°), "aggregate" (attention's votes never forgotten),
+    #: "kalman" (the paper's), "hmm" (discrete Bayes with a hazard) or "last_frame" (none).
+    filter: str = "fixation_bayes"
     #: Gaze within this angle of the gripper tells nothing about the goal [deg].
     gripper_radius_deg: float = 3.0
     #: Log-linear fusion weights, Σ w_i log p_i; 1 and 1 is the paper's product of experts.

@@ -69,6 +69,9 @@ def test_a_user_who_wants_the_jar_while_the_eyes_look_elsewhere(override):
     scenario.duration = 15.0
     scenario.gaze.localization = "projected"
     scenario.gaze.user = EYES_ELSEWHERE
+    # The attention filter follows the eyes most closely, so its belief is the surest of the
+    # wrong objects and its pull the strongest (fixation_bayes ends at p(jar) 0.17 here).
+    scenario.gaze.filter = "attention"
     scenario.controller.override = override
     m = run_trial(scenario, "gaze_only").metrics
     assert m["p_true_final"] < 0.1          # the belief was wrong to the end
