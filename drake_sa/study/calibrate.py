@@ -41,6 +41,7 @@ import numpy as np
 
 from drake_sa.common.paths import DIAGRAMS_DIR
 from drake_sa.evaluation.contact_gaze import GAP_S, MARGIN_CM, WINDOW_S, episode_contact_gaze
+from drake_sa.evaluation.metrics import stabilization_time
 from drake_sa.evaluation.statistics import describe
 from drake_sa.humans.eye_params import GazeLabel
 from drake_sa.sim.scenario import load_scenario
@@ -85,7 +86,18 @@ TARGETS = (
            "HARMONIC (Aronson et al., IROS 2021): 10% of trials"),
     Target("eye_hand_lead_s", "eye–hand lead, median", 0.6, "s",
            "Land & Hayhoe 2001; Hayhoe & Ballard 2005: ~600 ms before the grasp"),
+    # What the gaze tells, read by two filters of the same kinds as the study's.
+    Target("hmm_gaze_stabilization", "gaze-only HMM belief stabilisation fraction, median",
+           0.086, "", "IROS 2021 study on HARMONIC: gaze HMM, median 8.6%", (0.05, 0.15)),
+    Target("aggregate_gaze_stabilization",
+           "gaze-only aggregate belief stabilisation fraction, median", 0.32, "",
+           "IROS 2021 study on HARMONIC: aggregate gaze, median 32%", (0.22, 0.42)),
 )
+#: The replay model of each gaze-only figure (drake_sa.evaluation.replay).
+GAZE_ONLY_MODELS = {"hmm_gaze_stabilization": "hmm",
+                    "aggregate_gaze_stabilization": "aggregate"}
+#: How often the gaze-only beliefs are read along a trial [s]: 1% of a 5 s reach.
+GAZE_ONLY_STEP_S = 0.05
 TARGET_BY_KEY = {t.key: t for t in TARGETS}
 
 
@@ -303,6 +315,30 @@ def calibrate(scenario: Path, out: Path, users: int = 10, scenes: int = 4, seed:
     return report
 
 
+def gaze_only_stabilization(episodes: list, model: str) -> list[float]:
+    """Per trial episode (its one event: the hand's arrival at the goal), the stabilisation
+    fraction of the gaze-only belief of replay's ``model`` (its default parameters): the
+    earliest time after which the goal leads to the arrival, over the arrival time, read every
+    GAZE_ONLY_STEP_S from the first gaze sample; 1 for a belief that never settles."""
+    from drake_sa.evaluation.replay import model_params, predict, prepare
+
+    if not episodes:
+        return []
+    prep = prepare(episodes, leads=(0.0,), over_time_step=GAZE_ONLY_STEP_S)
+    p = predict(prep, model, model_params(model, episodes[0].units))
+    fractions = []
+    for e, episode in enumerate(episodes):
+        rows = np.flatnonzero(prep.over_time_queries & (prep.q_episode == e))
+        rows = rows[np.argsort(prep.q_elapsed[rows])]
+        times = prep.q_elapsed[rows]
+        settled = stabilization_time(times, p[rows], int(prep.true[rows[0]]))
+        # The trial starts at 0 and the queries count from the first gaze sample.
+        arrival = float(episode.event_t[0])
+        fractions.append(1.0 if settled is None
+                         else (float(episode.gaze_t[0]) + settled) / arrival)
+    return fractions
+
+
 def _score_contacts(rows: list[dict], folder: Path) -> dict:
     """The arrived eye trials' gaze at contact per simulated user (each row's ``episode``,
     removed from it, is written into ``folder``; the row gains its own share and lead)."""
@@ -318,7 +354,10 @@ def _score_contacts(rows: list[dict], folder: Path) -> dict:
         write_episode(episode, folder / f"user{row['user']}_scene{row['scene']}")
         episodes.append(episode)
         persons.append(f"user{row['user']}")
-    return contact_figures(episodes, persons)
+    figures = contact_figures(episodes, persons)
+    for key, model in GAZE_ONLY_MODELS.items():
+        figures[key] = describe(gaze_only_stabilization(episodes, model))
+    return figures
 
 
 def _write_rows(path: Path, rows: list[dict]) -> None:
@@ -407,6 +446,14 @@ def calibration_table(report: dict) -> str:
             f"{_quartiles(eyes['eye_hand_lead_s'], 2, 's')} | {lead.value:.1f} s | "
             f"{lead.source} |",
         ]
+    if eyes is not None and eyes.get("gaze_at_contact"):
+        for key in GAZE_ONLY_MODELS:
+            target, figure = TARGET_BY_KEY[key], eyes["gaze_at_contact"].get(key)
+            if figure is None:
+                continue
+            lines.append(f"| {target.figure} [25%, 75%] ({eyes['condition']}'s eyes, the trials "
+                         f"that arrived) | {_quartiles(figure)} | {target.value:.3f} (band "
+                         f"{target.band[0]:.2f}–{target.band[1]:.2f}) | {target.source} |")
     lines += _contact_rows(report)
     lines += ["",
               f"Joystick: median stabilisation {median:.2f} is "

@@ -14,16 +14,19 @@ from drake_sa.humans.eye_params import DEFAULT_PARAMS, GazeLabel
 from drake_sa.sim.scenario import load_scenario
 from drake_sa.study.calibrate import (
     EYES_CONDITION,
+    GAZE_ONLY_MODELS,
     HARMONIC_SCENARIO,
     TARGET_BY_KEY,
     calibration_table,
     eye_figures,
     eye_hand_lead,
+    gaze_only_stabilization,
     run_labelled_trial,
     user_block,
     with_user_block,
 )
 from drake_sa.study.plan import StudyConfig, plan_trials, trial_scenario
+from drake_sa.trackers.episodes import make_episode
 
 G, E, O, S, B = (int(GazeLabel.GOAL), int(GazeLabel.END_EFFECTOR), int(GazeLabel.OTHER_OBJECT),
                  int(GazeLabel.SACCADE), int(GazeLabel.BLINK))
@@ -187,7 +190,7 @@ def test_calibrate_runs_tiny_and_prints_the_studies_figures(tmp_path, capsys):
     assert printed.startswith("# Calibration: harmonic.yaml, 1 users × 1 scenes, seed 0")
     assert "| figure | simulated | real people | source |" in printed
     table_rows = [line for line in printed.splitlines() if re.match(r"\| [a-z]", line)]
-    assert len(table_rows) == 1 + 8  # the header and eight figures
+    assert len(table_rows) == 1 + 10  # the header and ten figures
     # Gaze at contact: a 3 s trial does not arrive, and GAIPAT was not given.
     for starts in ("gaze on the target in the 2 s before contact", "gaze lead"):
         row = _row(printed, starts)
@@ -216,6 +219,11 @@ def test_calibrate_runs_tiny_and_prints_the_studies_figures(tmp_path, capsys):
     assert lead[2] == "0.6 s"
     assert lead[1] == ("–" if eyes["eye_hand_lead_s"]["n"] == 0
                        else _quartiles(eyes["eye_hand_lead_s"], 2) + " s")
+    for key, name, band in (("hmm", "HMM", "0.086 (band 0.05–0.15)"),
+                            ("aggregate", "aggregate", "0.320 (band 0.22–0.42)")):
+        row = _row(printed, f"gaze-only {name} belief stabilisation fraction")
+        figure = eyes["gaze_at_contact"][f"{key}_gaze_stabilization"]
+        assert row[1] == _quartiles(figure, 2) and row[2] == band
     for name in ("calibration.md", "calibration.json", "eyes.csv"):
         assert (out / name).is_file()
     assert (out / "calibration.md").read_text() in printed
@@ -230,3 +238,25 @@ def test_calibrate_refuses_a_missing_file_before_any_work(tmp_path, capsys):
     assert capsys.readouterr().err.strip() == (
         f"drake-sa: error: --user-from {tmp_path / 'nope.yaml'}: no such file")
     assert not out.exists()
+
+
+def test_gaze_only_stabilisation_on_a_hand_made_trial():
+    # Three objects 30 cm apart; 30 Hz gaze on the cup for the first 2 s, then on the jar (the
+    # goal) from 2 s to the arrival at 5 s. The HMM follows the eyes within a few tenths of a
+    # second: a fraction a little above 2/5. The aggregate's shares never forget: the jar leads
+    # once its votes outnumber the cup's, at 4 s, so 4/5 (read every 0.05 s: 0.80–0.81).
+    t = np.arange(0.0, 5.0, 1.0 / 30.0)
+    objects = {"jar": np.array([0.0, 0.0]), "cup": np.array([30.0, 0.0]),
+               "phone": np.array([0.0, 30.0])}
+    xy = np.where((t < 2.0)[:, None], objects["cup"], objects["jar"])
+    episode = make_episode(t, xy, objects, [(5.0, "jar")], units="cm")
+    assert set(GAZE_ONLY_MODELS.values()) == {"hmm", "aggregate"}
+    (hmm,) = gaze_only_stabilization([episode], "hmm")
+    assert 0.4 < hmm < 0.5
+    (aggregate,) = gaze_only_stabilization([episode], "aggregate")
+    assert 0.8 <= aggregate <= 0.811
+    # Eyes on the cup to the end: the jar never leads, which counts as 1.
+    never = make_episode(t, np.tile(objects["cup"], (t.size, 1)), objects, [(5.0, "jar")],
+                         units="cm")
+    assert gaze_only_stabilization([never], "aggregate") == [1.0]
+    assert gaze_only_stabilization([], "hmm") == []
