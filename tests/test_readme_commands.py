@@ -369,6 +369,7 @@ COMMANDS: dict[str, Run | Check] = {
     # --- Calibration -----------------------------------------------------------------------
     "drake-sa calibrate [options]": Check("names the subcommand; two studies of 40 trials",
                                           names_only=True),
+    "drake-sa calibrate --jobs 2": Check("80 trials, about 3 min"),
     "drake-sa calibrate --gaipat GAIPAT_DIR --jobs 1": Check(
         "needs the GAIPAT dataset; 80 trials, about 7 min"),
     "drake-sa calibrate --scenario diagrams/default.yaml --user-from diagrams/harmonic.yaml "
