@@ -227,7 +227,8 @@ class GazeConfig:
     fov_y_deg: float = 60.0
     fps: float = 30.0
     #: Scale of the likelihood exp(−dist/σ), in degrees of visual angle (our choice, about twice
-    #: Pupil's gaze accuracy of 0.6–1.5°); for kalman and hmm (attention uses its fitted σ).
+    #: Pupil's gaze accuracy of 0.6–1.5°); for kalman and hmm (the filters on the attention
+    #: model's votes use its fitted σ).
     sigma_deg: float = 2.5
     #: Pupil's own tools drop samples below this confidence.
     min_confidence: float = 0.6
