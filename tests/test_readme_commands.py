@@ -340,12 +340,13 @@ COMMANDS: dict[str, Run | Check] = {
     "drake-sa bench --no-study": Check("about 30 s"),
     "drake-sa --help": Run("help", _check_top_help),
     # --- Real eye trackers, Real gaze (GAIPAT) ---------------------------------------------
-    "drake-sa import gaipat SRC --out DIR [--participants ID,...]": Check(
+    "drake-sa import gaipat SRC --out DIR [--participants ID,...] [--setup SETUP] [--strict]": Check(
         "needs the GAIPAT dataset, which a fresh clone does not have"),
     "drake-sa replay EPISODE [...]": Run(
         "EPISODE: a small hand-written episode folder in the README's format; under 1 s",
         _check_replay, as_run="drake-sa replay {episode}"),
-    "drake-sa import gaipat GAIPAT_DIR --out episodes/gaipat": Check("needs GAIPAT_DIR"),
+    "drake-sa import gaipat GAIPAT_DIR --setup head_mounted --out episodes/gaipat": Check(
+        "needs GAIPAT_DIR"),
     "drake-sa replay episodes/gaipat/* --cv participants --model attention --iterations 150 "
     "--step 0.1 --plots out/ --per-event out/attention.csv": Check(
         "needs the GAIPAT episodes; 21 fits, about 10 min"),
@@ -414,7 +415,7 @@ def test_every_readme_command_is_classified():
 
 _PLACEHOLDERS = {  # for parsing only: a value of the right type for each placeholder
     "DIR": "some_dir", "PATH": "bench.json", "N": "2", "SRC": "gaipat_dir",
-    "GAIPAT_DIR": "gaipat_dir", "EPISODE": "episode", "ID,...": "p1,p2",
+    "GAIPAT_DIR": "gaipat_dir", "EPISODE": "episode", "ID,...": "p1,p2", "SETUP": "remote",
 }
 
 

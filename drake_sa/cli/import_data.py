@@ -1,19 +1,22 @@
 """``drake-sa import``: convert a recorded dataset to gaze episodes (numpy only, no Drake).
 
-``drake-sa import gaipat SRC --out DIR [--participants ID,...]`` writes one episode folder per
-GAIPAT table recording (:mod:`drake_sa.trackers.gaipat`) as ``DIR/ID_FIGURE``, ready for
-``drake-sa replay DIR/*``. ``--out`` is checked before any recording is read (a file there is an
-error), and a failed write names the folder; bad recordings raise the readers' errors, which name
-the file, the line and the column.
+``drake-sa import gaipat SRC --out DIR [--participants ID,...] [--setup S] [--strict]`` writes
+one episode folder per GAIPAT table recording (:mod:`drake_sa.trackers.gaipat`) as
+``DIR/ID_FIGURE``, ready for ``drake-sa replay DIR/*``. ``--out`` is checked before any
+recording is read (a file there is an error), and a failed write names the folder. A recording
+the reader refuses is skipped, not the import: one line names its file, line and column and the
+reason, the summary counts the skipped ones, and the import fails only when nothing was
+imported; ``--strict`` stops at the first refusal instead.
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
+import sys
 from pathlib import Path
 
-from drake_sa.errors import DrakeSaError
+from drake_sa.errors import DataFileError, DrakeSaError
 
 _log = logging.getLogger(__name__)
 
@@ -41,6 +44,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    help="where to write the episode folders (created)")
     p.add_argument("--participants", type=_ids, default=None, metavar="ID,...",
                    help="only these participants (default: all)")
+    p.add_argument("--setup", choices=("all", "head_mounted", "remote"), default="all",
+                   help="only the participants of this eye-tracker configuration, from "
+                   "SRC/setup/participants.csv (default: all)")
+    p.add_argument("--strict", action="store_true",
+                   help="stop at the first recording the reader refuses (default: skip it, "
+                   "say why, and go on)")
     p.set_defaults(run=run)
     return p
 
@@ -48,23 +57,43 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 def run(args: argparse.Namespace) -> int:
     """Reads every recording, writes its episode folder, prints one summary line."""
     from drake_sa.trackers.episodes import write_episode
-    from drake_sa.trackers.gaipat import block_names, load_recording, recording_folders
+    from drake_sa.trackers.gaipat import (
+        block_names,
+        load_recording,
+        participant_setups,
+        recording_folders,
+    )
 
     taken = next((p for p in [args.out, *args.out.parents] if p.exists()), None)
     if taken is not None and not taken.is_dir():
         raise DrakeSaError(f"--out {args.out}: {taken} is a file, not a folder")
     folders = recording_folders(args.source, args.participants)
     names = block_names(args.source / "setup" / "blocks.csv")
-    events = 0
+    if args.setup != "all":
+        setups = participant_setups(args.source)
+        folders = [f for f in folders if setups.get(f.parent.parent.name) == args.setup]
+        if not folders:
+            raise DrakeSaError(f"{args.source}: no recordings of {args.setup} participants")
+    events, written, skipped = 0, [], []
     for folder in folders:
-        episode = load_recording(folder, names)
+        try:
+            episode = load_recording(folder, names)
+        except DataFileError as e:
+            if args.strict:
+                raise
+            print(f"skipped {folder}: {e}", file=sys.stderr)
+            skipped.append(folder)
+            continue
         try:
             write_episode(episode, args.out / episode.name)
         except OSError as e:
             raise DrakeSaError(f"--out {args.out / episode.name}: cannot write "
                                f"({e.strerror or e})") from None
         events += episode.num_events
-    participants = {f.parent.parent.name for f in folders}
-    print(f"{len(folders)} episodes of {len(participants)} participants, {events} events "
-          f"-> {args.out}")
+        written.append(folder)
+    participants = {f.parent.parent.name for f in written}
+    print(f"{len(written)} episodes of {len(participants)} participants, {events} events "
+          f"-> {args.out}" + (f"; {len(skipped)} recordings skipped (above)" if skipped else ""))
+    if not written:
+        raise DrakeSaError(f"{args.source}: none of its {len(folders)} recordings could be read")
     return 0

@@ -286,3 +286,35 @@ def test_only_the_asked_configuration_is_read(tmp_path):
     listing.unlink()
     with pytest.raises(DataFileError, match="participants.csv: missing"):
         load_dataset(tmp_path, setup=HEAD_MOUNTED)
+
+
+def test_import_skips_a_recording_it_cannot_read_and_says_why(tmp_path, capsys):
+    src = tmp_path / "src"
+    write_recording(src / "participants" / "P1" / "car" / "table")
+    # P2's tracker reports confidence on another scale: the reader refuses the value 3.
+    ms = 1_000_000 + 50 * np.arange(200)
+    write_recording(src / "participants" / "P2" / "car" / "table",
+                    pupil_rows=[f"{t},3,2" for t in ms])
+    assert main(["import", "gaipat", str(src), "--out", str(tmp_path / "out")]) == 0
+    captured = capsys.readouterr()
+    assert [p.name for p in (tmp_path / "out").iterdir()] == ["P1_car"]
+    assert "1 episodes of 1 participants, 2 events" in captured.out
+    assert "1 recordings skipped" in captured.out
+    assert (f"skipped {src / 'participants' / 'P2' / 'car' / 'table'}: " in captured.err
+            and "pupil_info.csv:2: column 'confidence_right': confidence must be in [0, 1], "
+                "got 3" in captured.err)
+    # --strict stops at it; an import of nothing readable fails.
+    assert main(["import", "gaipat", str(src), "--out", str(tmp_path / "strict"),
+                 "--strict"]) == 2
+    assert "pupil_info.csv:2" in capsys.readouterr().err
+    assert main(["import", "gaipat", str(src), "--out", str(tmp_path / "none"),
+                 "--participants", "P2"]) == 2
+    assert "none of its 1 recordings could be read" in capsys.readouterr().err
+    # --setup keeps one configuration (setup/participants.csv).
+    (src / "setup").mkdir(exist_ok=True)
+    (src / "setup" / "participants.csv").write_text("id,setup\nP1,head_mounted\nP2,remote\n")
+    assert main(["import", "gaipat", str(src), "--out", str(tmp_path / "hm"),
+                 "--setup", "head_mounted"]) == 0
+    captured = capsys.readouterr()
+    assert "skipped" not in captured.out + captured.err
+    assert [p.name for p in (tmp_path / "hm").iterdir()] == ["P1_car"]
