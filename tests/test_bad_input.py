@@ -119,6 +119,17 @@ CLI_CASES = [
         "argument --realtime: must be in [0, 100]"),
     Cli("a negative bench time", ("bench", "--sim-time", "-1"),
         "argument --sim-time: must be in (0, 3600] s"),
+    # Replay's numbers, refused by the parser before any episode is read.
+    Cli("a negative number of fit iterations", ("replay", "{dir}", "--fit", "--iterations", "-5"),
+        "argument --iterations: must be an integer in [1, 100000], got -5"),
+    Cli("a negative first simplex step", ("replay", "{dir}", "--fit", "--step", "-1"),
+        "argument --step: must be in (0, 10] in log parameters"),
+    Cli("a confidence threshold above 1", ("replay", "{dir}", "--min-confidence", "2"),
+        "argument --min-confidence: must be in [0, 1]"),
+    Cli("an HMM floor above 1", ("replay", "{dir}", "--model", "hmm", "--floor", "2"),
+        "argument --floor: must be in [0, 1]"),
+    Cli("no bootstrap draws", ("replay", "{dir}", "--bootstrap", "0"),
+        "argument --bootstrap: must be an integer in [1, 1000000], got 0"),
     # Output paths, checked before anything runs.
     Cli("simulate --out at a file", ("simulate", "--out", "{file}"), "--out {file}: is a file"),
     Cli("simulate --out under a file", ("simulate", "--out", "{file}/sub"),

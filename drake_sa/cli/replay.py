@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_sa.cli.outputs import check_out_dir, check_out_file
+from drake_sa.cli.outputs import check_out_dir, check_out_file, integer, number
 from drake_sa.common.confidence import DEFAULT_MIN_CONFIDENCE
 from drake_sa.errors import ReplayError
 from drake_sa.evaluation.fitting import OBJECTIVES, cross_validate, fit_baseline, fit_model
@@ -50,6 +50,7 @@ from drake_sa.evaluation.replay import (
 )
 from drake_sa.gaze.attention import PARAMS_FILE, AttentionParams, params_record
 from drake_sa.gaze.likelihood import sigma_pixels
+from drake_sa.sim.yaml_schema import Range
 from drake_sa.trackers.episodes import Episode, read_episode
 
 _log = logging.getLogger(__name__)
@@ -99,8 +100,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--hazard-rate", type=float, default=None, help="hmm: goal switch rate [1/s]")
     p.add_argument("--likelihood-weight", type=float, default=None,
                    help="hmm: weight per second of evidence")
-    p.add_argument("--floor", type=float, default=None, help="hmm: probability floor")
-    p.add_argument("--min-confidence", type=float, default=DEFAULT_MIN_CONFIDENCE,
+    p.add_argument("--floor", type=number(Range(0.0, 1.0, why="a probability")), default=None,
+                   help="hmm: probability floor, at most 1/(the episodes' objects)")
+    p.add_argument("--min-confidence", type=number(Range(0.0, 1.0, why="a tracker confidence")),
+                   default=DEFAULT_MIN_CONFIDENCE,
                    help="drop gaze below this confidence (default: %(default)s)")
     p.add_argument("--leads", type=_leads, default=list(DEFAULT_LEADS),
                    help="comma-separated lead times [s] (default: 0,0.25,0.5,1,2)")
@@ -118,14 +121,17 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--cv", choices=("participants",), default=None,
                    help="leave one participant out: fit on the others, score the one left out "
                    "(participant from episode.json, else one per episode)")
-    p.add_argument("--iterations", type=int, default=300, metavar="N",
+    p.add_argument("--iterations", type=integer(Range(1, 100_000, integer=True)), default=300,
+                   metavar="N",
                    help="Nelder-Mead iterations per fit (default: %(default)s)")
-    p.add_argument("--step", type=float, default=0.3, metavar="S",
+    p.add_argument("--step", type=number(Range(0.0, 10.0, "in log parameters",
+                                               lo_open=True)), default=0.3, metavar="S",
                    help="Nelder-Mead's first step in log parameters (default: %(default)s; "
                    "smaller when the start is already near the optimum)")
     p.add_argument("--save-params", type=Path, default=None, metavar="JSON",
                    help="with --fit and --model attention: write the fitted parameter file")
-    p.add_argument("--bootstrap", type=int, default=2000, metavar="N",
+    p.add_argument("--bootstrap", type=integer(Range(1, 1_000_000, integer=True)), default=2000,
+                   metavar="N",
                    help="bootstrap draws over participants for the 95%% intervals "
                    "(default: %(default)s)")
     p.add_argument("--json", type=Path, default=None, metavar="PATH", help="write the report here")
@@ -330,6 +336,12 @@ def run(args: argparse.Namespace) -> int:
         raise ReplayError(f"--sigma is in the episodes' units, and these are in {', '.join(units)}"
                           ": score each unit separately, or drop --sigma (each episode then "
                           "gets episode.json's sigma or its unit's default)")
+    if args.floor is not None:
+        most = max(len(ep.objects) for ep in episodes)
+        if args.floor > 1.0 / most:
+            # Above 1/G every goal sits on the floor: the belief would be uniform, silently.
+            raise ReplayError(f"--floor {args.floor:g}: at most 1/{most} = {1.0 / most:.4g}, "
+                              f"as these episodes have up to {most} objects")
     sigmas = [_sigma_for(args, ep) for ep in episodes]
     prep = prepare(episodes, args.leads, args.min_confidence, sigmas, args.over_time_step)
     episodes, paths, sigmas, prep, left_out = _leave_out_without_gaze(

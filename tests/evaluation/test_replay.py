@@ -184,6 +184,16 @@ def test_cli_sigma_defaults_and_degrees(tmp_path, capsys):
         run_cli([str(folder), "--sigma", "-1"])
 
 
+def test_cli_refuses_a_floor_that_would_flatten_the_belief(tmp_path):
+    episode = synthetic_episode(10.0, segments=2)
+    folder = write_episode(episode, tmp_path / "ep")
+    most = len(episode.objects)
+    # At 1/G every goal sits on the floor; above it the belief would be uniform, silently.
+    assert run_cli([str(folder), "--model", "hmm", "--floor", f"{0.9 / most:g}"]) == 0
+    with pytest.raises(DrakeSaError, match=rf"--floor 0.5: at most 1/{most} = "):
+        run_cli([str(folder), "--model", "hmm", "--floor", "0.5"])
+
+
 def test_fit_recovers_sigma(tmp_path, capsys):
     true_sigma = 60.0
     folder = write_episode(synthetic_episode(true_sigma, segments=300, seconds=0.1, seed=7,
