@@ -305,6 +305,12 @@ def load_recording(folder: Path | str, names: Sequence[str] | None = None,
 def recording_folders(root: Path | str, participants: Sequence[str] | None = None) -> list[Path]:
     """ROOT/participants/*/*/table folders, sorted; only the given participant ids if any."""
     root = Path(root)
+    if not root.is_dir():
+        raise DataFileError(root, None, None, "no such folder" if not root.exists()
+                            else "is a file, not the dataset's folder")
+    if not (root / "participants").is_dir():
+        raise DataFileError(root, None, None, "has no participants/ folder: not a GAIPAT "
+                            "dataset (the folder holding setup/ and participants/)")
     folders = sorted((root / "participants").glob("*/*/table"))
     if participants is not None:
         wanted = set(participants)

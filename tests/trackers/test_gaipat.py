@@ -318,3 +318,18 @@ def test_import_skips_a_recording_it_cannot_read_and_says_why(tmp_path, capsys):
     captured = capsys.readouterr()
     assert "skipped" not in captured.out + captured.err
     assert [p.name for p in (tmp_path / "hm").iterdir()] == ["P1_car"]
+
+
+def test_a_missing_or_wrong_dataset_folder_says_so(tmp_path, capsys):
+    out = str(tmp_path / "out")
+    assert main(["import", "gaipat", str(tmp_path / "nowhere"), "--out", out]) == 2
+    assert capsys.readouterr().err.strip().endswith(f"{tmp_path / 'nowhere'}: no such folder")
+    (tmp_path / "a_file").write_text("")
+    assert main(["import", "gaipat", str(tmp_path / "a_file"), "--out", out]) == 2
+    assert "is a file, not the dataset's folder" in capsys.readouterr().err
+    (tmp_path / "empty").mkdir()
+    assert main(["import", "gaipat", str(tmp_path / "empty"), "--out", out]) == 2
+    assert "has no participants/ folder: not a GAIPAT dataset" in capsys.readouterr().err
+    (tmp_path / "empty" / "participants").mkdir()
+    assert main(["import", "gaipat", str(tmp_path / "empty"), "--out", out]) == 2
+    assert "no */*/table recordings" in capsys.readouterr().err
