@@ -328,7 +328,18 @@ def run(args: argparse.Namespace) -> int:
     if args.plots is not None:
         check_out_dir(args.plots, "--plots")
     started = time.perf_counter()
-    episodes = [read_episode(path) for path in args.episodes]
+    episodes, episode_paths, without_events = [], [], []
+    for path in args.episodes:
+        episode = read_episode(path)
+        if episode.num_events == 0:               # nothing to score it at
+            _log.warning("%s: no events in events.csv; left out of the scores", path)
+            without_events.append(episode.name or str(path))
+            continue
+        episodes.append(episode)
+        episode_paths.append(path)
+    if not episodes:
+        raise ReplayError("no episode has an event (a row of events.csv) to score: "
+                          + ", ".join(str(p) for p in args.episodes))
     units = sorted({ep.units for ep in episodes})
     if (args.fit or args.cv) and len(units) > 1:
         raise ReplayError(f"--fit and --cv need episodes in one unit, got {', '.join(units)}")
@@ -345,7 +356,7 @@ def run(args: argparse.Namespace) -> int:
     sigmas = [_sigma_for(args, ep) for ep in episodes]
     prep = prepare(episodes, args.leads, args.min_confidence, sigmas, args.over_time_step)
     episodes, paths, sigmas, prep, left_out = _leave_out_without_gaze(
-        args, episodes, list(args.episodes), sigmas, prep)
+        args, episodes, episode_paths, sigmas, prep)
     units = sorted({ep.units for ep in episodes})
     params = _start_params(args, model, units[0])
     if params.get("sigma") is None and (args.fit or args.cv):
@@ -375,8 +386,9 @@ def run(args: argparse.Namespace) -> int:
     report["units"] = units
     report["episodes"] = len(episodes)
     report["warnings"] = {"episodes_without_gaze": len(left_out),
+                          "episodes_without_events": len(without_events),
                           "queries_without_gaze": queries_without_gaze(prep)}
-    report["excluded_episodes"] = left_out
+    report["excluded_episodes"] = without_events + left_out
     report["seconds"] = time.perf_counter() - started
     # the pre-existing flat keys, for the scored model and the nearest baseline
     main = report["models"][model]

@@ -507,17 +507,39 @@ class RecordingInfo:
         return np.asarray(t, dtype=float) - (self.start_time_system_s - self.start_time_synced_s)
 
 
+def _unique_keys(pairs: list[tuple[str, object]]) -> dict:
+    """json's object hook: a key given twice is an error (json would keep the last silently)."""
+    data: dict = {}
+    for key, value in pairs:
+        if key in data:
+            raise ValueError(f"the key {key!r} is given twice")
+        data[key] = value
+    return data
+
+
 def load_json(path: Path | str) -> dict:
-    """A JSON object from a file; a syntax error names the file, line and column."""
+    """A JSON object from a UTF-8 file (a byte-order mark allowed); a syntax error, bytes that
+    are not UTF-8, a key given twice or nesting too deep name the file (and line and column)."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        raw = path.read_bytes()
     except OSError as e:
         raise DataFileError(path, None, None, f"cannot read the file ({e.strerror})") from None
     try:
-        data = json.loads(text)
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        line = raw[:e.start].count(b"\n") + 1
+        raise DataFileError(path, line, None, f"not UTF-8 text (byte 0x{raw[e.start]:02x} at "
+                            f"offset {e.start})") from None
+    try:
+        data = json.loads(text, object_pairs_hook=_unique_keys)
     except json.JSONDecodeError as e:
         raise DataFileError(path, e.lineno, None, f"column {e.colno}: invalid JSON ({e.msg})") from None
+    except ValueError as e:                      # _unique_keys
+        raise DataFileError(path, None, None, str(e)) from None
+    except RecursionError:
+        raise DataFileError(path, None, None, "nested too deeply to be an episode's or a "
+                            "recording's description") from None
     if not isinstance(data, dict):
         raise DataFileError(path, 1, None, "expected a JSON object")
     return data

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import math
 from pathlib import Path
 
@@ -417,3 +418,35 @@ def test_saved_parameters_load_back_with_their_provenance(tmp_path):
                                                                "participants": 2}
     with pytest.raises(DrakeSaError, match="--save-params needs --fit"):
         _save_params(argparse.Namespace(fit=False), "attention", fitted, {})
+
+
+def test_cli_leaves_out_an_episode_without_events_and_refuses_only_those(tmp_path, caplog):
+    scored = write_episode(synthetic_episode(10.0, segments=2), tmp_path / "scored")
+    empty = write_episode(synthetic_episode(10.0, segments=2), tmp_path / "empty")
+    events = empty / "events.csv"
+    events.write_text(events.read_text().splitlines()[0] + "\n")     # the header alone
+    out = tmp_path / "r.json"
+    with caplog.at_level(logging.WARNING):
+        assert run_cli([str(scored), str(empty), "--json", str(out)]) == 0
+    assert f"{empty}: no events in events.csv; left out of the scores" in caplog.text
+    report = json.loads(out.read_text())
+    assert report["episodes"] == 1 and report["warnings"]["episodes_without_events"] == 1
+    assert report["excluded_episodes"] == [empty.name]
+    with pytest.raises(DrakeSaError, match="no episode has an event"):
+        run_cli([str(empty)])
+
+
+def test_an_episode_json_that_is_not_utf8_has_a_key_twice_or_a_bom(tmp_path):
+    folder = write_episode(synthetic_episode(10.0, segments=2), tmp_path / "ep")
+    meta = folder / "episode.json"
+    meta.write_bytes(b'{"units": "px",\n "description": "\xff"}')
+    with pytest.raises(DrakeSaError, match=r"episode\.json:2: not UTF-8 text \(byte 0xff"):
+        run_cli([str(folder)])
+    meta.write_text('{"units": "px", "units": "cm"}')
+    with pytest.raises(DrakeSaError, match="the key 'units' is given twice"):
+        run_cli([str(folder)])
+    meta.write_text("[" * 100_000 + "]" * 100_000)
+    with pytest.raises(DrakeSaError, match="nested too deeply"):
+        run_cli([str(folder)])
+    meta.write_bytes(b'\xef\xbb\xbf{"units": "px"}')                 # a BOM is fine
+    assert run_cli([str(folder)]) == 0
