@@ -131,7 +131,8 @@ def test_an_episode_without_gaze_is_left_out_and_counted(tmp_path, capsys, caplo
                     "--bootstrap", "10"]) == 0
     report = json.loads(out.read_text())
     # the event at 1.0 s has no gaze 2 s before it: its lead-2 query is the prior's
-    assert report["warnings"] == {"episodes_without_gaze": 2, "queries_without_gaze": 1}
+    assert report["warnings"] == {"episodes_without_gaze": 2, "episodes_without_events": 0,
+                                  "queries_without_gaze": 1}
     assert report["excluded_episodes"] == ["empty", "blinks"]
     assert report["episodes"] == 1 and report["events"] == 2 and list(report["sigma"]) == ["good"]
     printed = capsys.readouterr().out
@@ -148,7 +149,8 @@ def test_no_warnings_is_zero_counts(tmp_path):
     out = tmp_path / "r.json"
     assert run_cli([str(episode(tmp_path / "ep")), "--json", str(out), "--bootstrap", "10"]) == 0
     report = json.loads(out.read_text())
-    assert report["warnings"] == {"episodes_without_gaze": 0, "queries_without_gaze": 0}
+    assert report["warnings"] == {"episodes_without_gaze": 0, "episodes_without_events": 0,
+                                  "queries_without_gaze": 0}
     assert report["excluded_episodes"] == []
 
 
