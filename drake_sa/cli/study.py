@@ -72,9 +72,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                    help="how gaze conditions find the objects (default: %(default)s; detected "
                    "renders and detects AprilTags, about 7x slower)")
     p.add_argument("--sweep", type=_sweep, default=None, metavar="FIELD=V1,V2,...",
-                   help="run the study at each value of one simulated-user parameter, e.g. "
+                   help="run the study at each value of one parameter, e.g. "
                    "goal_fixation_share=0.05,0.15,0.3,0.5 (eyes), rationality=3,10,30 or "
-                   "modal=0,1 (joystick)")
+                   "modal=0,1 (joystick), gaze_weight=0.3,1 (fusion)")
     p.add_argument("--backend", choices=("local", "ray"), default="local",
                    help="local process pool, or Ray tasks (pip install 'drake-sa[ray]')")
     p.add_argument("--ray-address", default=None,

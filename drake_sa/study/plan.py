@@ -37,6 +37,8 @@ DEFAULT_CONDITIONS = PAPER_CONDITIONS
 ACCURACY_FRACTIONS = ("0.25", "0.5", "0.75")
 #: The per-person parameters written to trials.csv (UserConfig fields); the heading error's too,
 #: which is not drawn per person but says which joystick user ran (--user-from, a sweep).
+#: The gaze pipeline's fields a study can sweep: the log-linear fusion weights.
+FUSION_FIELDS = ("gaze_weight", "joystick_weight")
 USER_PARAMETERS = ("rationality", "speed", "noise", "reaction_time", "pause_rate", "modal",
                    "heading_sigma", "heading_tau")
 
@@ -44,8 +46,9 @@ USER_PARAMETERS = ("rationality", "speed", "noise", "reaction_time", "pause_rate
 @dataclasses.dataclass(frozen=True)
 class Sweep:
     """One parameter set to each of ``values`` in turn: a simulated user's (``scope`` "user",
-    a :class:`drake_sa.sim.scenario.UserConfig` field) or its eyes' (``scope`` "gaze", a
-    :class:`drake_sa.humans.eye_params.GazeUserParams` field)."""
+    a :class:`drake_sa.sim.scenario.UserConfig` field), its eyes' (``scope`` "gaze", a
+    :class:`drake_sa.humans.eye_params.GazeUserParams` field) or a fusion weight (``scope``
+    "fusion", :data:`FUSION_FIELDS` of :class:`drake_sa.sim.scenario.GazeConfig`)."""
 
     field: str
     scope: str
@@ -54,7 +57,8 @@ class Sweep:
     @property
     def affects(self) -> frozenset[str]:
         """The conditions whose trials change with the parameter."""
-        return frozenset(GAZE_CONDITIONS) if self.scope == "gaze" else frozenset(CONDITIONS)
+        return (frozenset(GAZE_CONDITIONS) if self.scope in ("gaze", "fusion")
+                else frozenset(CONDITIONS))
 
 
 def _fields_of_type(cls, kind: type) -> set[str]:
@@ -81,10 +85,13 @@ def parse_sweep(text: str) -> Sweep:
         scope = "gaze"
     elif field in user_fields | flags:
         scope = "user"
+    elif field in FUSION_FIELDS:
+        scope = "fusion"
     else:
         raise ValueError(f"unknown sweep field '{field}' (the eyes': "
                          f"{', '.join(sorted(gaze_fields))}; the joystick user's: "
-                         f"{', '.join(sorted(user_fields | flags))})")
+                         f"{', '.join(sorted(user_fields | flags))}; the fusion's: "
+                         f"{', '.join(FUSION_FIELDS)})")
     items = [v.strip().lower() for v in values_text.split(",")]
     try:
         values = tuple(_TRUTH[v] if field in flags else float(v) for v in items)
@@ -127,8 +134,10 @@ class StudyConfig:
 
 
 def sweep_key(sweep: Sweep) -> str:
-    """The scenario key a sweep sets: ``user.speed``, ``gaze.user.goal_fixation_share``."""
-    return f"user.{sweep.field}" if sweep.scope == "user" else f"gaze.user.{sweep.field}"
+    """The scenario key a sweep sets: ``user.speed``, ``gaze.user.goal_fixation_share``,
+    ``gaze.gaze_weight``."""
+    return {"user": f"user.{sweep.field}", "gaze": f"gaze.user.{sweep.field}",
+            "fusion": f"gaze.{sweep.field}"}[sweep.scope]
 
 
 def check_study(config: StudyConfig) -> Scenario:
@@ -229,8 +238,11 @@ def trial_scenario(config: StudyConfig, spec: TrialSpec, base: Scenario) -> Scen
     scenario.layout.seed = scene_seed(config.seed, spec.scene)
     scenario.user = study_user(config, scenario.user, spec.user, spec.sweep_value)
     scenario.gaze.localization = config.localization
-    if config.sweep is not None and config.sweep.scope == "gaze" and spec.sweep_value is not None:
-        scenario.gaze.user = {**scenario.gaze.user, config.sweep.field: spec.sweep_value}
+    if config.sweep is not None and spec.sweep_value is not None:
+        if config.sweep.scope == "gaze":
+            scenario.gaze.user = {**scenario.gaze.user, config.sweep.field: spec.sweep_value}
+        elif config.sweep.scope == "fusion":
+            setattr(scenario.gaze, config.sweep.field, spec.sweep_value)
     if config.duration is not None:
         scenario.duration = config.duration
     return scenario

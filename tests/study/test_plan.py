@@ -33,6 +33,9 @@ def study_error(**config) -> str:
     ("tracker_noise_deg=1,inf", "--sweep tracker_noise_deg=inf: must be a finite number, got inf"),
     ("goal_fixation_share=0.2,1.5", "--sweep goal_fixation_share=1.5: GazeUserParams: the "
      "fixation shares must be ≥ 0 and sum to 1"),
+    # A fusion weight: gaze.gaze_weight's range.
+    ("gaze_weight=0.5,-1", "--sweep gaze_weight=-1: must be in [0, 10] (1 is the paper's "
+     "product of experts), got -1.0"),
 ])
 def test_a_bad_sweep_value_is_named_by_its_flag(sweep, expected):
     assert study_error(sweep=parse_sweep(sweep)).startswith(expected)
@@ -68,3 +71,18 @@ def test_the_study_seed_must_be_a_32_bit_seed():
 def test_sweep_keys():
     assert sweep_key(parse_sweep("speed=0.5,1")) == "user.speed"
     assert sweep_key(parse_sweep("goal_fixation_share=0.1,0.2")) == "gaze.user.goal_fixation_share"
+    assert sweep_key(parse_sweep("gaze_weight=0.3,1")) == "gaze.gaze_weight"
+
+
+def test_a_fusion_weight_sweep_changes_only_the_gaze_trials_fusion():
+    from drake_sa.sim.scenario import load_scenario
+    from drake_sa.study.plan import TrialSpec, trial_scenario
+
+    sweep = parse_sweep("gaze_weight=0.3,1")
+    assert sweep.scope == "fusion" and sweep.affects == {"shared_gaze", "gaze_only"}
+    config = StudyConfig(conditions=("shared", "shared_gaze"), sweep=sweep)
+    base = load_scenario()
+    swept = trial_scenario(config, TrialSpec(0, 0, "shared_gaze", 0.3), base)
+    assert swept.gaze.gaze_weight == 0.3 and base.gaze.gaze_weight == 1.0
+    assert swept.gaze.user == base.gaze.user and swept.user == trial_scenario(
+        config, TrialSpec(0, 0, "shared", None), base).user
