@@ -18,12 +18,12 @@ from drake_sa.gaze.attention import (
     sigma_deg_from_cm,
 )
 from drake_sa.gaze.filters import (
+    VOTE_FILTERS,
     FilterKind,
     HmmGoalFilter,
     KalmanGoalFilter,
     KalmanState,
     LastFrameFilter,
-    VOTE_FILTERS,
 )
 from drake_sa.gaze.fixation_bayes import FixationBayesFilter, FixationBayesParams
 from drake_sa.gaze.likelihood import DEFAULT_SIGMA_DEG, gaze_log_likelihood, sigma_pixels
@@ -69,8 +69,9 @@ class FixationGoalLikelihood(LeafSystem):
     Outputs, all finite: ``frame_distribution`` (G) is the last frame's p(g | I_t) (uniform
     when it gave no evidence); ``gaze_belief`` (G) the filter's p(g | η0→t) and
     ``log_gaze_belief`` (G) its log, for GoalBeliefEstimator's ``log_likelihood_gaze``. The
-    filter state (Kalman: the means then the variances, 2G; HMM: the belief, G; last frame: its
-    log distribution, G; attention: the fast then the slow vote sums, 2G) and the last frame are
+    filter state (Kalman: the means then the variances, 2G; HMM and fixation_bayes: the belief,
+    G; last frame: its log distribution, G; attention and aggregate: the fast then the slow vote
+    sums, 2G) and the last frame are
     discrete state; before the first update the belief and the frame are uniform.
 
     With ``filter="attention"`` (:class:`~drake_sa.gaze.attention.AttentionFilter`) the frame
@@ -159,7 +160,8 @@ class FixationGoalLikelihood(LeafSystem):
         self.DeclareStateOutputPort("rejected_frames", self._rejected)
 
     @property
-    def goal_filter(self) -> KalmanGoalFilter | HmmGoalFilter | LastFrameFilter | AttentionFilter:
+    def goal_filter(self) -> (KalmanGoalFilter | HmmGoalFilter | LastFrameFilter | AttentionFilter
+                              | FixationBayesFilter):
         return self._filter
 
     @property
