@@ -40,7 +40,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -456,10 +456,12 @@ def _run_kalman(prep: Prepared, sigma: np.ndarray, f: KalmanGoalFilter) -> np.nd
     return kalman_distribution(at, f.epsilon, prep.exists[prep.q_episode])
 
 
-def _run_hmm(prep: Prepared, sigma: np.ndarray, f: HmmGoalFilter) -> np.ndarray:
-    """HmmGoalFilter over every episode at once, one sample at a time (its floor is not linear):
-    the distribution (Q, G) at each query's sample. What does not depend on the belief (the
-    forgetting, the evidence) is computed per chunk; the steps are the filter's own."""
+def _run_forward_filter(prep: Prepared, hazard_rate: float, floor: float,
+                        chunk_evidence: Callable[[int, int, np.ndarray], np.ndarray]) -> np.ndarray:
+    """An HMM forward filter (:func:`drake_sa.gaze.filters.hmm_step`) over every episode at once,
+    one sample at a time (its floor is not linear): the belief (Q, G) at each query's sample.
+    What does not depend on the belief (the forgetting, the evidence: ``chunk_evidence(start,
+    stop, dt)``, (E, C, G)) is computed per chunk; the steps are the filter's own."""
     count = prep.exists.sum(axis=1, keepdims=True)
     b = prep.exists / count
     at = np.empty(prep.candidates.shape)
@@ -467,16 +469,23 @@ def _run_hmm(prep: Prepared, sigma: np.ndarray, f: HmmGoalFilter) -> np.ndarray:
     exists = None if np.all(prep.exists) else prep.exists
     for start, stop in _chunks(prep):
         dt = prep.dt[:, start:stop]
-        keep = np.exp(-f.hazard_rate * dt)[..., None]
+        keep = np.exp(-hazard_rate * dt)[..., None]
         reset = (1.0 - keep) * prep.exists[:, None] / count[:, None]
-        evidence = hmm_evidence(_frames(prep, start, stop, sigma), dt, f.likelihood_weight,
-                                prep.ok[:, start:stop], prep.exists[:, None])
+        evidence = chunk_evidence(start, stop, dt)
         out = np.empty(evidence.shape)
         for k in range(evidence.shape[1]):
-            b = hmm_step(b, keep[:, k], reset[:, k], evidence[:, k], f.floor, exists)
+            b = hmm_step(b, keep[:, k], reset[:, k], evidence[:, k], floor, exists)
             out[:, k] = b
         _at_queries(prep, start, stop, out, at)
     return at
+
+
+def _run_hmm(prep: Prepared, sigma: np.ndarray, f: HmmGoalFilter) -> np.ndarray:
+    """HmmGoalFilter over every episode at once: the distribution (Q, G) at each query's
+    sample, on the tempered frame likelihood."""
+    return _run_forward_filter(prep, f.hazard_rate, f.floor, lambda start, stop, dt: hmm_evidence(
+        _frames(prep, start, stop, sigma), dt, f.likelihood_weight, prep.ok[:, start:stop],
+        prep.exists[:, None]))
 
 
 def _run_last_frame(prep: Prepared, sigma: np.ndarray) -> np.ndarray:
@@ -515,28 +524,17 @@ def _run_attention(prep: Prepared, params: AttentionParams, sigma: np.ndarray) -
 
 def _run_fixation_bayes(prep: Prepared, params: FixationBayesParams,
                         sigma: np.ndarray) -> np.ndarray:
-    """FixationBayesFilter over every episode at once, one sample at a time (as the HMM): the
-    belief (Q, G) at each query's sample. The responsibilities and their evidence are computed
-    per chunk; the steps are the filter's own."""
+    """FixationBayesFilter over every episode at once: the belief (Q, G) at each query's sample,
+    on the responsibilities' fixation evidence."""
     p = dataclasses.replace(params, sigma=1.0)
     f = FixationBayesFilter(p)
-    count = prep.exists.sum(axis=1, keepdims=True)
-    b = prep.exists / count
-    at = np.empty(prep.candidates.shape)
-    exists = None if np.all(prep.exists) else prep.exists
-    for start, stop in _chunks(prep):
-        dt = prep.dt[:, start:stop]
-        keep = np.exp(-p.hazard_rate * dt)[..., None]
-        reset = (1.0 - keep) * prep.exists[:, None] / count[:, None]
+
+    def evidence(start: int, stop: int, dt: np.ndarray) -> np.ndarray:
         r = f.responsibilities(prep.dist[:, start:stop] / sigma[:, None, None])
-        evidence = np.where(prep.exists[:, None],
-                            fixation_evidence(r, dt, p, prep.ok[:, start:stop]), 0.0)
-        out = np.empty(evidence.shape)
-        for k in range(evidence.shape[1]):
-            b = hmm_step(b, keep[:, k], reset[:, k], evidence[:, k], p.floor, exists)
-            out[:, k] = b
-        _at_queries(prep, start, stop, out, at)
-    return at
+        return np.where(prep.exists[:, None], fixation_evidence(r, dt, p, prep.ok[:, start:stop]),
+                        0.0)
+
+    return _run_forward_filter(prep, p.hazard_rate, p.floor, evidence)
 
 
 def _restrict(prep: Prepared, p: np.ndarray) -> np.ndarray:
