@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.support import REPO
+from tests.support import REPO, manual_text
 
 PACKAGE = REPO / "drake_sa"
 DOMAINS = ("common", "autonomy", "trackers", "humans", "gaze", "evaluation", "sim", "study", "cli")
@@ -139,9 +139,9 @@ def test_help_loads_no_drake(argv):
 
 
 def _readme_inside() -> str:
-    text = (REPO / "README.md").read_text()
-    match = re.search(r"## What is inside\n(.*?)\n## ", text, re.S)
-    assert match, "README.md has no 'What is inside' section"
+    text = manual_text()
+    match = re.search(r"\n## What is inside\n(.*?)(?:\n## |\Z)", text, re.S)
+    assert match, "the manual has no 'What is inside' section"
     return match.group(1)
 
 
@@ -153,4 +153,4 @@ def test_the_readme_lists_every_module():
             continue
         if not re.search(rf"\b{re.escape(path.stem)}\b", inside):
             missing.append(module)
-    assert missing == [], f"README 'What is inside' does not list {missing}"
+    assert missing == [], f"docs/inside.md ('What is inside') does not list {missing}"

@@ -1,4 +1,5 @@
-"""The shell commands in README.md still work: the quick ones run as written, the rest parse.
+"""The shell commands in README.md and docs/ still work: the quick ones run as written, the rest
+parse.
 
 ``readme_commands`` pulls every command out of the README (fenced blocks and inline code that
 starts like a command). ``COMMANDS`` below says, for each one, whether the suite runs it or only
@@ -27,9 +28,8 @@ from typing import Callable
 
 import pytest
 
-from tests.support import REPO
+from tests.support import REPO, manual_text
 
-README = REPO / "README.md"
 VENV_BIN = REPO / ".venv" / "bin"
 
 # ---------------------------------------------------------------------------------------------
@@ -175,7 +175,7 @@ def _check_simulate(result: subprocess.CompletedProcess, tmp_path: Path) -> None
     assert {"metrics.json", "trace.csv", "recording.html"} <= set(m.group(2).split(", "))
     assert {"metrics.json", "trace.csv", "recording.html"} <= {p.name for p in folder.iterdir()}
 
-    text = README.read_text()
+    text = manual_text()
     documented = set(re.findall(r"`([a-z_]+)`",
                                 _readme_bullet(text, "- `metrics.json`:", "- `trace.csv`:")))
     assert len(documented) > 10, documented
@@ -402,7 +402,7 @@ COMMANDS: dict[str, Run | Check] = {
 
 
 def test_every_readme_command_is_classified():
-    found = readme_commands(README.read_text())
+    found = readme_commands(manual_text())
     assert not [c for c in found if c not in COMMANDS], \
         "README commands that COMMANDS does not classify (add them)"
     assert not [c for c in COMMANDS if c not in found], \
@@ -528,7 +528,7 @@ def _option_rows(text: str, heading: str) -> list[tuple[str, str]]:
 def test_option_tables_match_the_help(heading, subcommand):
     """Each option a table documents exists; where the parser has choices, the table names
     exactly those values."""
-    rows = _option_rows(README.read_text(), heading)
+    rows = _option_rows(manual_text(), heading)
     assert len(rows) >= 8, rows
     out = help_text(f"drake-sa {subcommand} --help")
     for cell, meaning in rows:

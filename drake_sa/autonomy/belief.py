@@ -1,7 +1,7 @@
 """Goal belief: MaxEnt-IOC update, cap and floor, switch hazard, log-linear fusion.
 
 Pure numpy, no Drake types. Beliefs are (G,) arrays over the goals, in log space (``log_b``) or
-as probabilities (``b``) as each function states. See README "The model".
+as probabilities (``b``) as each function states. See docs/model.md.
 """
 
 from __future__ import annotations

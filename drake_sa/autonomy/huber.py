@@ -1,7 +1,7 @@
 """Huber cost-to-go, one-step cost, Q-values and assistance actions for shared autonomy.
 
 Pure numpy, no Drake types. This is the per-target model of Javdani et al. (2015) as used by their
-reference code ("ada_assistance_policy", ``HuberAssistancePolicy``); README "The model" lists its constants.
+reference code ("ada_assistance_policy", ``HuberAssistancePolicy``); docs/model.md lists its constants.
 
 Conventions (shared by every caller):
 

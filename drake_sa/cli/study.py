@@ -16,7 +16,7 @@ from drake_sa.sim.conditions import CONDITIONS, PAPER_CONDITIONS
 from drake_sa.sim.yaml_schema import Range
 
 # The counts' upper bounds are typo guards: 10,000 users of 4 scenes and 3 conditions are
-# already 120,000 trials (about a week at the README's 15-20 trials a minute).
+# already 120,000 trials (about a week at 15-20 trials a minute).
 USERS = integer(Range(1, 10_000, "", "at least 1 user", integer=True))
 SCENES = integer(Range(1, 10_000, "", "at least 1 scene", integer=True))
 JOBS = integer(Range(1, 1024, "", "at least 1 process", integer=True))

@@ -1,4 +1,4 @@
-"""Trial metrics (defined in README "The model"), computed from logged arrays (pure numpy)."""
+"""Trial metrics (defined in docs/model.md), computed from logged arrays (pure numpy)."""
 
 from __future__ import annotations
 

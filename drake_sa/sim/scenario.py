@@ -182,7 +182,7 @@ class ControllerConfig:
 
 @dataclasses.dataclass
 class BeliefConfig:
-    """The goal predictor (MaxEnt inverse optimal control; README "The model")."""
+    """The goal predictor (MaxEnt inverse optimal control; docs/model.md)."""
 
     #: Rationality of the MaxEnt-IOC user model, per look-ahead of evidence. The reference has
     #: β = 1 but applies a full 0.1 s look-ahead of evidence at every 40 Hz tick; our update is
@@ -202,7 +202,7 @@ class BeliefConfig:
 
 @dataclasses.dataclass
 class GazeConfig:
-    """The eye tracker, the fixation-to-goal likelihood and its fusion (README "The model")."""
+    """The eye tracker, the fixation-to-goal likelihood and its fusion (docs/model.md)."""
 
     #: "simulated": the simulated user's eyes on a simulated head; "recording": a Pupil Core
     #: recording (``recording``: its folder with world.mp4, world_timestamps.npy and

@@ -9,9 +9,9 @@ that matches its rendered pixels in that convention (Drake's renders sit half a 
 Two of Drake's renderers can draw it (:class:`Renderer`): VTK, which renders headless through
 EGL anywhere, and Drake's own OpenGL one, which needs an X display (a desktop's, where it can draw
 with the GPU, or Xvfb's). On these GPU-less machines both rasterise in software and GL's frame
-of the station costs about 0.8x VTK's CPU time at 1280x720 and 0.9x at 640x480 (README
-"Speed"). One process uses one of them: VTK's EGL context and GL's GLX context do not coexist
-in a process here (a VTK camera after a GL one renders black with "Unable to eglMakeCurrent", a
+of the station costs about 0.8x VTK's CPU time at 1280x720 and 0.9x at 640x480
+(docs/speed.md). One process uses one of them: VTK's EGL context and GL's GLX context do not
+coexist in a process here (a VTK camera after a GL one renders black with "Unable to eglMakeCurrent", a
 GL one after VTK fails in GLX).
 """
 

@@ -1,4 +1,4 @@
-"""Trial metrics (README "The model") on hand-made traces."""
+"""Trial metrics (docs/model.md) on hand-made traces."""
 
 import numpy as np
 import pytest
