@@ -20,12 +20,22 @@ filter on that evidence, with a goal-switch hazard and a floor (:func:`drake_sa.
 from a uniform prior, so it is a posterior p(goal | gaze) whose product with the joystick's is
 Bayes' rule for the two streams.
 
+How much an object's responsibility outweighs elsewhere's follows from what elsewhere is. A
+fixation on object j spreads as the kernel exp(−d_j/σ)/(2πσ²) around it; one elsewhere is, with
+nothing else known, uniform over the view of area A. Their mixture with the shares above is
+∝ 1/ρ + Σ_j λ_j(g)·exp(−d_j/σ) with ρ = A/(2πσ²) (:func:`uniform_elsewhere_ratio`): at an
+object's centre, with λ relative to elsewhere, its odds move by nearly the full λ_goal/λ_other.
+The simulation uses that ρ over the world image. Without a view (replay on GAIPAT's table plane)
+ρ is the attention model's fitted one, under which even a sample at an object's centre is a
+quarter elsewhere and a fixation moves its odds by at most 1.45.
+
 Defaults: HARMONIC (Aronson et al., IROS 2021, real gaze in shared manipulation): 16% of
 fixations on the goal; ours: 12% on the other objects of a 4-object table (4% each, as the
 simulated eyes), the other 72% elsewhere, so λ_goal = 0.16/0.72 and λ_other = 0.04/0.72: a
 fixation on an object multiplies its odds against each other object by at most λ_goal/λ_other = 4.
 T_fix = 0.3 s (natural-task fixations last 200–400 ms, Land & Hayhoe 2001). Hazard 0.25/s and
-floor 0.01 as the HMM filter's.
+floor 0.01 as the HMM filter's; in the simulation the hazard is the robot belief's own goal-switch
+rate (``belief.hazard_rate``, 0 by default): one goal process for both streams.
 """
 
 from __future__ import annotations
@@ -67,6 +77,15 @@ class FixationBayesParams:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"{name} must be >= 0, got {value}")
+
+
+def uniform_elsewhere_ratio(sigma: float, view_area: float) -> float:
+    """ρ = A/(2πσ²): an object's fixation density exp(−d/σ)/(2πσ²) at its centre over the
+    density 1/A of a fixation elsewhere, uniform over a view of area A (σ and A in one unit)."""
+    if not (math.isfinite(sigma) and sigma > 0.0 and math.isfinite(view_area)
+            and view_area > 0.0):
+        raise ValueError(f"sigma and view_area must be positive, got {sigma} and {view_area}")
+    return view_area / (2.0 * math.pi * sigma**2)
 
 
 def fixation_log_likelihood(responsibility: np.ndarray, goal_rate: float,

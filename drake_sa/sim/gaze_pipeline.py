@@ -21,7 +21,7 @@ from drake_sa.gaze.fiducials import (
     object_marker_map,
     table_marker_ids,
 )
-from drake_sa.gaze.filters import VOTE_FILTERS
+from drake_sa.gaze.filters import VOTE_FILTERS, FilterKind
 from drake_sa.gaze.likelihood import sigma_pixels
 from drake_sa.gaze.systems.fiducial_localizer import FiducialLocalizer
 from drake_sa.gaze.systems.fixation_likelihood import FixationGoalLikelihood
@@ -156,9 +156,14 @@ def add_gaze_pipeline(builder: DiagramBuilder, scenario: Scenario, station: Stat
     builder.Connect(X_WE, gripper.GetInputPort("X_WE"))
     # attention keeps its own σ, fitted on the table plane (cm), as an angle at a seated viewing
     # distance; gaze.sigma_deg is the paper's filters'.
+    # fixation_bayes: a fixation elsewhere is uniform over the world image, and the goal switches
+    # at the rate the robot's belief assumes (one goal process for both streams).
+    fixation_bayes = gaze.filter == FilterKind.FIXATION_BAYES
     likelihood = builder.AddNamedSystem("gaze_likelihood", FixationGoalLikelihood(
         len(names), K, None if gaze.filter in VOTE_FILTERS else gaze.sigma_deg,
-        gaze.min_confidence, gaze.filter, period=period))
+        gaze.min_confidence, gaze.filter,
+        {"hazard_rate": scenario.belief.hazard_rate} if fixation_bayes else None, period=period,
+        view_size=(source.width, source.height) if fixation_bayes else None))
     builder.Connect(source.gaze_point, likelihood.GetInputPort("gaze_point"))
     for port in ("object_centres", "object_visible"):
         builder.Connect(localizer.GetOutputPort(port), likelihood.GetInputPort(port))

@@ -8,10 +8,12 @@ import numpy as np
 import pytest
 
 from drake_sa.common.confidence import DEFAULT_MIN_CONFIDENCE
+from drake_sa.gaze.attention import votes
 from drake_sa.gaze.fixation_bayes import (
     FixationBayesFilter,
     FixationBayesParams,
     fixation_log_likelihood,
+    uniform_elsewhere_ratio,
 )
 from drake_sa.gaze.systems.fixation_likelihood import FixationGoalLikelihood
 
@@ -128,3 +130,35 @@ def test_the_live_system_steps_the_same_filter_and_ignores_the_robot():
     np.testing.assert_allclose(dut.GetOutputPort("gaze_belief").Eval(context), relaxed,
                                atol=1e-12)
 
+
+
+def test_elsewhere_uniform_over_the_view_leaves_a_fixation_nearly_its_full_odds():
+    # ρ = A/(2πσ²) by hand: A = 8π is one kernel's 2πσ² at σ = 2 and four at σ = 1.
+    assert uniform_elsewhere_ratio(2.0, 8.0 * np.pi) == pytest.approx(1.0, rel=1e-15)
+    assert uniform_elsewhere_ratio(1.0, 8.0 * np.pi) == pytest.approx(4.0, rel=1e-15)
+    with pytest.raises(ValueError, match="must be positive"):
+        uniform_elsewhere_ratio(0.0, 1.0)
+    # The simulation's world image, 1280 × 720 px, at σ = 32 px: ρ = 921600/(2π·1024) = 143.2.
+    rho = uniform_elsewhere_ratio(32.0, 1280 * 720)
+    assert rho == pytest.approx(143.24, abs=0.01)
+    # A sample at object 0's centre, the others 10σ away: r_0 = 1/(1 + 1/ρ + 3e^-10), and the
+    # odds of 0 against 1 move by (1/ρ + λ_goal)/(1/ρ + λ_other) = 3.66 (of the full 4); under the
+    # attention model's ρ = 3.24, by 1.45.
+    for ratio, want in ((rho, (1 / rho + GOAL_RATE) / (1 / rho + OTHER_RATE)),
+                        (3.24, 1.45)):
+        r = votes(np.array([0.0, 320.0, 320.0, 320.0]), 32.0, ratio)
+        log_lik = fixation_log_likelihood(r, GOAL_RATE, OTHER_RATE)
+        assert np.exp(log_lik[0] - log_lik[1]) == pytest.approx(want, abs=0.01)
+    assert (1 / rho + GOAL_RATE) / (1 / rho + OTHER_RATE) == pytest.approx(3.66, abs=0.01)
+
+
+def test_the_live_system_over_a_view_uses_its_uniform_elsewhere():
+    dut = FixationGoalLikelihood(len(CENTRES), K, None, DEFAULT_MIN_CONFIDENCE,
+                                 "fixation_bayes", {"hazard_rate": 0.0}, view_size=(1280, 720))
+    p = dut.goal_filter.params
+    assert p.elsewhere_ratio == pytest.approx(uniform_elsewhere_ratio(dut.sigma_px, 1280 * 720),
+                                              rel=1e-15)
+    assert p.hazard_rate == 0.0
+    # Without a view, the attention model's ρ.
+    plain = FixationGoalLikelihood(len(CENTRES), K, None, filter="fixation_bayes")
+    assert plain.goal_filter.params.elsewhere_ratio == pytest.approx(3.24, abs=0.01)

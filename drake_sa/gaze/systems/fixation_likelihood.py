@@ -25,7 +25,11 @@ from drake_sa.gaze.filters import (
     KalmanState,
     LastFrameFilter,
 )
-from drake_sa.gaze.fixation_bayes import FixationBayesFilter, FixationBayesParams
+from drake_sa.gaze.fixation_bayes import (
+    FixationBayesFilter,
+    FixationBayesParams,
+    uniform_elsewhere_ratio,
+)
 from drake_sa.gaze.likelihood import DEFAULT_SIGMA_DEG, gaze_log_likelihood, sigma_pixels
 
 FILTERS = {FilterKind.KALMAN: KalmanGoalFilter, FilterKind.HMM: HmmGoalFilter,
@@ -86,15 +90,17 @@ class FixationGoalLikelihood(LeafSystem):
     the same responsibilities, times (1 − robot_weight), are a fixation's evidence about the goal
     (per-object fixation rates relative to elsewhere, each fixation counted once), in an HMM
     forward filter whose state is the belief (G); ``filter_params`` are
-    :class:`~drake_sa.gaze.fixation_bayes.FixationBayesParams` fields (default ρ: the attention
-    model's fitted one) and σ is ``sigma_deg`` (default: attention's).
+    :class:`~drake_sa.gaze.fixation_bayes.FixationBayesParams` fields (default ρ: elsewhere
+    uniform over the image of ``view_size``, or without it the attention model's fitted one) and
+    σ is ``sigma_deg`` (default: attention's).
     """
 
     def __init__(self, num_goals: int, K: np.ndarray, sigma_deg: float | None = None,
                  min_confidence: float = DEFAULT_MIN_CONFIDENCE,
                  filter: FilterKind | str = FilterKind.ATTENTION,
                  filter_params: Mapping[str, float] | None = None, period: float = 1.0 / 30.0,
-                 *, out_of_view: str = "least_visible"):
+                 *, out_of_view: str = "least_visible",
+                 view_size: tuple[float, float] | None = None):
         """
         Args:
             num_goals: G.
@@ -108,6 +114,10 @@ class FixationGoalLikelihood(LeafSystem):
             filter_params: keyword arguments of that filter's dataclass (its defaults if None).
             period: the update period [s], the filters' dt.
             out_of_view: how an object out of view is scored (``gaze_log_likelihood``).
+            view_size: the world image's (width, height) in pixels; with fixation_bayes, the
+                default ρ is then that of a fixation elsewhere uniform over the image
+                (:func:`~drake_sa.gaze.fixation_bayes.uniform_elsewhere_ratio`), not the
+                attention model's.
         """
         super().__init__()
         filter = FilterKind.parse(filter, "FixationGoalLikelihood: filter")
@@ -126,8 +136,9 @@ class FixationGoalLikelihood(LeafSystem):
             fields.update(filter_params or {})
             self._filter = AttentionFilter(AttentionParams(sigma=self._sigma_px, **fields))
         elif self._fixation_bayes:
-            fields = {"elsewhere_ratio": default_params().elsewhere_ratio,
-                      **dict(filter_params or {})}
+            ratio = (default_params().elsewhere_ratio if view_size is None
+                     else uniform_elsewhere_ratio(self._sigma_px, view_size[0] * view_size[1]))
+            fields = {"elsewhere_ratio": ratio, **dict(filter_params or {})}
             self._filter = FixationBayesFilter(FixationBayesParams(sigma=self._sigma_px, **fields))
         else:
             self._filter = FILTERS[filter](**dict(filter_params or {}))
