@@ -79,7 +79,9 @@ def clip_to_scaling(twist: np.ndarray, scaling: np.ndarray) -> np.ndarray:
 class OverrideParams:
     """When the assistance yields to the user (our choices, for "within about a second").
 
-    The override clock s [s] runs up while the user's push is opposed and back down otherwise;
+    The override clock s [s] runs up while the user's push is opposed, back down while the user
+    pushes and the assistance goes along, and holds while the user is idle: an assistance the
+    user has pushed away does not take the arm back in the pause of a mode switch or a rest;
     the assistance keeps the share :func:`assistance_share` of its effect: all of it until
     ``onset_s`` of opposition (a brief correction or a mode switch is no override), none from
     ``full_s`` on.
@@ -90,7 +92,7 @@ class OverrideParams:
     onset_s: float = 0.3
     #: By this much sustained opposition the assistance has yielded entirely.
     full_s: float = 0.8
-    #: The clock runs back at this rate [s/s] once the push is no longer opposed, so the
+    #: The clock runs back at this rate [s/s] while a push is not opposed, so the
     #: assistance returns over (full_s − onset_s)/rate = 1 s and a 0.1 s mode switch in the middle
     #: of a struggle does not hand the arm back.
     release_rate: float = 0.5
@@ -115,9 +117,12 @@ def kept_share(user_twist: np.ndarray, command: np.ndarray, scaling: np.ndarray)
     return float((np.asarray(command, dtype=float) / scaling) @ u / uu)
 
 
-def override_clock(clock: float, opposed: bool, dt: float, params: OverrideParams) -> float:
-    """One step of the override clock: up by dt while opposed, else down by release_rate·dt,
-    within [0, full_s]."""
+def override_clock(clock: float, opposed: bool | None, dt: float,
+                   params: OverrideParams) -> float:
+    """One step of the override clock: up by dt while opposed, down by release_rate·dt while
+    a push is not opposed, unchanged without a push (``opposed`` None); within [0, full_s]."""
+    if opposed is None:
+        return float(clock)
     step = dt if opposed else -params.release_rate * dt
     return float(np.clip(clock + step, 0.0, params.full_s))
 

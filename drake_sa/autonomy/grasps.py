@@ -169,6 +169,15 @@ def sample_layout(rng: np.random.Generator, radii: np.ndarray, region_min: np.nd
 #: fingers, spread 15 cm across, brush past a neighbour and shove it aside, but a neighbour
 #: standing where the wrist must be is pushed ahead of the hand and jams it.
 WRIST_BOX_E = np.array([[-0.041, -0.041, -0.161], [0.041, 0.041, -0.044]])
+#: The open fingers (their joints at 0, where the hand holds them), one box per finger around
+#: its two collision capsules, in E [m], rounded out to the millimetre (tests/sim/test_scene.py
+#: measures them on the URDF). Coming down onto a grasp from above, a finger that lands on a
+#: neighbour's top stops the hand: a cup's rim grasp beside a taller jar left the hand hanging on
+#: the jar 2-3 cm above its grasp for the rest of the trial, with or without assistance. From the
+#: side, a finger brushing past a neighbour shoves it aside, so there the wrist alone counts.
+FINGER_BOXES_E = np.array([[[0.022, -0.007, -0.055], [0.079, 0.015, 0.033]],
+                           [[-0.066, 0.013, -0.055], [-0.018, 0.056, 0.033]],
+                           [[-0.066, -0.056, -0.055], [-0.018, -0.013, 0.033]]])
 
 
 def _box_circle_gap(p_C: np.ndarray, axes: np.ndarray, half: np.ndarray, p_O: np.ndarray,
@@ -233,4 +242,20 @@ def way_in_clearances(p_WT: np.ndarray, R_WT: np.ndarray, obstacles: list[Object
                 footprint_gap = _box_box_gap(p_WC[:2], axes, half, obstacle.p_WG[:2],
                                              obstacle.R_WG[:2, :2], 0.5 * obstacle.size[:2])
             clearances[t, n] = max(footprint_gap, height_gap)
+    return clearances
+
+
+def hand_way_in_clearances(p_WT: np.ndarray, R_WT: np.ndarray, obstacles: list[ObjectGeometry],
+                           standoff: float = PRE_GRASP_STANDOFF) -> np.ndarray:
+    """How far (T, N) the hand passes from each obstacle on its way into each grasp: the
+    wrist's :func:`way_in_clearances`, and for a grasp approached from above (E's z down) the
+    smallest of it and each open finger's (``FINGER_BOXES_E``)."""
+    p_WT, R_WT = np.atleast_2d(p_WT), np.reshape(R_WT, (-1, 3, 3))
+    clearances = way_in_clearances(p_WT, R_WT, obstacles, standoff)
+    from_above = R_WT[:, 2, 2] < -0.5
+    if obstacles and np.any(from_above):
+        for box_E in FINGER_BOXES_E:
+            fingers = way_in_clearances(p_WT[from_above], R_WT[from_above], obstacles, standoff,
+                                        box_E)
+            clearances[from_above] = np.minimum(clearances[from_above], fingers)
     return clearances

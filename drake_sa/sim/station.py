@@ -37,9 +37,9 @@ from drake_sa.autonomy.grasps import (
     CrowdedLayout,
     ObjectGeometry,
     grasp_targets,
+    hand_way_in_clearances,
     pre_grasp_positions,
     sample_layout,
-    way_in_clearances,
 )
 from drake_sa.common.paths import MODELS_DIR
 from drake_sa.common.seeding import random_stream
@@ -438,11 +438,12 @@ def _make_goals(plant: MultibodyPlant, scene_graph: SceneGraph, context: Context
             # cup's side grasps by 5 mm, the phone's top grasp by 1 mm): it is raised to where
             # the protection zone lets the hand go.
             p_WT = lift_above(zone.hand, R_WT, p_WT, zone.z_min)
-        # A grasp counts when the wrist gets into it past the other goals' objects (a neighbour
-        # where the wrist must be jams the hand, or is bulldozed aside), and the arm reaches it
-        # and the pre-grasp it is approached from.
+        # A grasp counts when the hand gets into it past the other goals' objects (a neighbour
+        # where the wrist must be jams the hand, or is bulldozed aside; one under a finger coming
+        # down from above holds the hand up), and the arm reaches it and the pre-grasp it is
+        # approached from.
         others = geometries[:g] + geometries[g + 1:]
-        keep = np.all(way_in_clearances(p_WT, R_WT, others) > 0.0, axis=1)
+        keep = np.all(hand_way_in_clearances(p_WT, R_WT, others) > 0.0, axis=1)
         for p_W in (p_WT, pre_grasp_positions(p_WT, R_WT)):
             keep[keep] = reachable_targets(control_plant, scenario.robot.ee_frame, q0,
                                            p_W[keep], R_WT[keep], arm_key)

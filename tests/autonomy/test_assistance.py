@@ -229,7 +229,9 @@ def test_the_override_clock_and_the_share_it_leaves():
     for _ in range(10):
         clock = override_clock(clock, False, 0.025, params)
     assert assistance_share(clock, params) == pytest.approx(0.25, abs=1e-12)
-    # ... and the assistance is whole again 1 s after the release, never below a clock of 0.
+    # An idle user (no push) holds the clock: the assistance does not come back in a rest ...
+    assert override_clock(clock, None, 5.0, params) == clock
+    # ... and is whole again after 1 s of pushes it goes along with, never below a clock of 0.
     for _ in range(400):
         clock = override_clock(clock, False, 0.025, params)
     assert clock == 0.0 and assistance_share(clock, params) == 1.0
@@ -271,8 +273,12 @@ def test_the_assistance_yields_to_a_user_who_keeps_pushing_against_it():
     assert share.Eval(context)[0] == 0.0
     np.testing.assert_array_equal(command.Eval(context), user)
     np.testing.assert_array_equal(dut.GetOutputPort("V_WE_assist").Eval(context), np.zeros(6))
-    # The user lets go: the assistance is whole again within a second.
+    # The user lets go: resting, they keep the arm (a mode switch, a pause) ...
     dut.GetInputPort("V_WE_user").FixValue(context, np.zeros(6))
+    _step_controller(dut, context, 80)
+    assert share.Eval(context)[0] == 0.0
+    # ... and pushing along with the assistance (toward goal 0) brings it back within a second.
+    dut.GetInputPort("V_WE_user").FixValue(context, -user)
     _step_controller(dut, context, 40)           # the clock back from 0.8 to 0.3
     assert share.Eval(context)[0] == pytest.approx(1.0, abs=1e-12)
 

@@ -11,11 +11,13 @@ from drake_sa.autonomy.grasps import (
     PALM_CLEARANCE,
     PALM_TO_EE,
     TOP_CLEARANCE,
+    FINGER_BOXES_E,
     WRIST_BOX_E,
     CrowdedLayout,
     ObjectGeometry,
     grasp_kind,
     grasp_targets,
+    hand_way_in_clearances,
     sample_layout,
     side_grasps,
     top_grasps,
@@ -297,3 +299,27 @@ def test_way_in_needs_a_vertical_axis():
     tilted = rot_z(0.3) @ np.array([[1.0, 0.0, 0.0], [0.0, 0.8, -0.6], [0.0, 0.6, 0.8]])
     with pytest.raises(ValueError, match="vertical"):
         way_in_clearances(np.zeros(3), tilted, [cylinder(0.04, 0.13)])
+
+
+def test_a_finger_coming_down_onto_a_taller_neighbour_blocks_a_top_grasp():
+    # A cup's rim (r 4 cm, 10 cm tall) 4 cm from a 13 cm jar, as a randomised table once had:
+    # its rim grasp facing the jar (yaw π, at x = 0.681) keeps the wrist 2 cm above the jar's
+    # top, but finger 1, 2.3-7.9 cm out along x_E = −x, spans x 0.602-0.658 and comes down to
+    # z = 0.12 − 0.033 = 0.087, onto the jar (to x 0.641, top 0.13): its footprint reaches the
+    # jar's centre line (gap 0.001 − 0.04). The hand then hung on the jar 2-3 cm above the grasp.
+    cup = cylinder(0.04, 0.10, (0.721, 0.137, 0.05))
+    jar = cylinder(0.04, 0.13, (0.601, 0.144, 0.065))
+    p_WT, R_WT = top_grasps(cup, 8)
+    facing = 4
+    assert p_WT[facing] == pytest.approx([0.681, 0.137, 0.12], abs=1e-9)
+    assert way_in_clearances(p_WT[facing], R_WT[facing], [jar])[0, 0] > 0.0
+    hand = hand_way_in_clearances(p_WT, R_WT, [jar])[:, 0]
+    assert hand[facing] == pytest.approx(0.00108 - 0.04, abs=1e-3)
+    # The grasps on the far side of the cup stay, the fingers well clear of the jar.
+    assert np.all(hand[[0, 1, 7]] > 0.0)
+    # From the side a finger brushing a neighbour shoves it aside: only the wrist counts.
+    p_side, R_side = SIDE_FROM_X
+    low_box = box([0.05, 0.05, 0.03], (0.75, 0.07))
+    np.testing.assert_array_equal(hand_way_in_clearances(p_side, R_side, [low_box]),
+                                  way_in_clearances(p_side, R_side, [low_box]))
+    assert FINGER_BOXES_E.shape == (3, 2, 3)

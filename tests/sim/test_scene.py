@@ -8,10 +8,10 @@ import itertools
 
 import numpy as np
 import pytest
-from pydrake.geometry import Box, Cylinder
+from pydrake.geometry import Box, Capsule, Cylinder
 from pydrake.multibody.math import SpatialVelocity
 
-from drake_sa.autonomy.grasps import WRIST_BOX_E, way_in_clearances
+from drake_sa.autonomy.grasps import FINGER_BOXES_E, WRIST_BOX_E, hand_way_in_clearances
 from drake_sa.common.rotations import rotation_angle
 from drake_sa.sim.reachability import ANGLE_TOLERANCE, POSITION_TOLERANCE, solve_target_ik
 from drake_sa.sim.scenario import load_scenario
@@ -357,7 +357,33 @@ def test_the_wrist_box_covers_the_wrist_of_the_model(station, scenario):
     np.testing.assert_allclose(points.max(axis=0), hi, atol=0.002)
 
 
-def test_every_kept_grasp_leaves_the_wrist_clear_of_the_other_objects(station, random_stations,
+def test_the_finger_boxes_cover_the_open_fingers_of_the_model(station, scenario):
+    """FINGER_BOXES_E (grasps.py) holds each finger's two collision capsules, open (joints at
+    their start, 0), to within 2 mm on each face."""
+    plant, inspector = station.plant, station.scene_graph.model_inspector()
+    context = plant.CreateDefaultContext()
+    X_WE = plant.GetFrameByName(scenario.robot.ee_frame).CalcPoseInWorld(context)
+    for k, (lo, hi) in enumerate(FINGER_BOXES_E, start=1):
+        extremes = []
+        for name in (f"j2s7s300_link_finger_{k}", f"j2s7s300_link_finger_tip_{k}"):
+            body = plant.GetBodyByName(name)
+            X_EB = X_WE.inverse() @ plant.EvalBodyPoseInWorld(context, body)
+            for geometry_id in plant.GetCollisionGeometriesForBody(body):
+                shape = inspector.GetShape(geometry_id)
+                assert isinstance(shape, Capsule)
+                X_EG = X_EB @ inspector.GetPoseInFrame(geometry_id)
+                r, half = shape.radius(), 0.5 * shape.length()
+                # A capsule's extent along any axis is that of its two end spheres: centre ± r.
+                for z in (-half, half):
+                    centre = X_EG @ np.array([0.0, 0.0, z])
+                    extremes += [centre - r, centre + r]
+        points = np.array(extremes)
+        assert np.all(points >= lo) and np.all(points <= hi), k
+        np.testing.assert_allclose(points.min(axis=0), lo, atol=0.002)
+        np.testing.assert_allclose(points.max(axis=0), hi, atol=0.002)
+
+
+def test_every_kept_grasp_leaves_the_hand_clear_of_the_other_objects(station, random_stations,
                                                                       dense_station):
     """A grasp whose way in puts the wrist where a neighbour stands is not offered. The dense
     table at seed 0 once offered a cup behind the jar and the pitcher, all three of its grasps
@@ -369,5 +395,5 @@ def test_every_kept_grasp_leaves_the_wrist_clear_of_the_other_objects(station, r
         geometries = [g.geometry for g in s.goals]
         for i, goal in enumerate(s.goals):
             others = geometries[:i] + geometries[i + 1:]
-            clearances = way_in_clearances(goal.p_WT, goal.R_WT, others)
+            clearances = hand_way_in_clearances(goal.p_WT, goal.R_WT, others)
             assert np.all(clearances > 0.0), (goal.name, clearances)

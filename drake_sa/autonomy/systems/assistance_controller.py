@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
@@ -43,10 +45,10 @@ class AssistanceController(LeafSystem):
     The user can always override (``override``, :class:`~drake_sa.autonomy.assistance.
     OverrideParams`; None turns it off): every ``period`` the controller checks whether the
     policy's command keeps less than half of the user's push along it
-    (:func:`~drake_sa.autonomy.assistance.kept_share`) and runs its override clock up or down;
-    the command is the user's twist plus ``assistance_share`` of what the policy would add, so a
-    user who keeps pushing against the assistance for 0.8 s drives the arm alone until the
-    policy agrees again. The oracle ignores the user by definition and never yields.
+    (:func:`~drake_sa.autonomy.assistance.kept_share`) and runs its override clock up or down
+    (held while the user is idle); the command is the user's twist plus ``assistance_share`` of
+    what the policy would add, so a user who keeps pushing against the assistance for 0.8 s
+    drives the arm alone, resting included, until they have pushed with it for a second. The oracle ignores the user by definition and never yields.
 
     .. pydrake_system::
 
@@ -121,7 +123,7 @@ class AssistanceController(LeafSystem):
     def _update_clock(self, context: Context, state: DiscreteValues) -> None:
         kept = kept_share(self._V_WE_user_input.Eval(context),
                           self._policy_command.Eval(context), self._scaling)
-        opposed = bool(kept < self._override.kept_below)  # NaN (no push) is not opposed
+        opposed = None if math.isnan(kept) else bool(kept < self._override.kept_below)
         clock = context.get_discrete_state(self._clock).value()[0]
         state.set_value(self._clock, [override_clock(clock, opposed, self._period,
                                                      self._override)])
