@@ -334,6 +334,8 @@ COMMANDS: dict[str, Run | Check] = {
     "--scenes 2 --seed 0 --sweep heading_sigma=0,0.6,0.9 --jobs 2 --no-progress "
     "--out runs/heading": Check("60 trials, 2 min"),
     "scripts/study --jobs 2 --no-progress --out runs/s120": Check("120 trials, 4.4 min"),
+    "scripts/study --scenario diagrams/harmonic.yaml --conditions shared,shared_gaze,gaze_only "
+    "--seed 71": Check("120 trials, 16 min on a shared machine"),
     # --- Speed -----------------------------------------------------------------------------
     "drake-sa bench [--json PATH] [--repeats N]": Check("about 45 s"),
     "drake-sa bench --renderer gl": Check("about 45 s, under an X display (xvfb-run -a)"),
