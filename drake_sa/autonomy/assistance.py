@@ -98,12 +98,20 @@ class OverrideParams:
     release_rate: float = 0.5
     #: A push is opposed when the command keeps less than this share of it (along the push).
     kept_below: float = 0.5
+    #: The push the opposition is judged against is the user's latest on every axis, each held
+    #: this long [s] after the user lets go of it: a modal joystick reaches two or three axes at
+    #: a time, and a push on one mode's axes must not leave the assistance free to undo, on the
+    #: others, what the user did in the mode before. Ours: the length of a mode's push and the
+    #: switch after it (1-2 s).
+    push_hold_s: float = 2.0
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.onset_s < self.full_s:
             raise ValueError(f"need 0 <= onset_s < full_s, got {self.onset_s}, {self.full_s}")
         if not self.release_rate > 0.0:
             raise ValueError(f"release_rate must be positive, got {self.release_rate}")
+        if not self.push_hold_s >= 0.0:
+            raise ValueError(f"push_hold_s must be >= 0, got {self.push_hold_s}")
 
 
 def kept_share(user_twist: np.ndarray, command: np.ndarray, scaling: np.ndarray) -> float:
@@ -115,6 +123,18 @@ def kept_share(user_twist: np.ndarray, command: np.ndarray, scaling: np.ndarray)
     if not uu > 1e-12:
         return float("nan")
     return float((np.asarray(command, dtype=float) / scaling) @ u / uu)
+
+
+def held_push(push: np.ndarray, age: np.ndarray, user_twist: np.ndarray, dt: float,
+              hold_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The user's latest push on each axis (6,) and how long ago it was let go [s] (6,), after
+    one step of dt: an axis pushed now takes the push and age 0; another ages by dt and is
+    dropped (0) once older than ``hold_s``."""
+    user_twist = np.asarray(user_twist, dtype=float)
+    pushed = user_twist != 0.0
+    age = np.where(pushed, 0.0, np.asarray(age, dtype=float) + dt)
+    push = np.where(pushed, user_twist, np.where(age <= hold_s, push, 0.0))
+    return push, age
 
 
 def override_clock(clock: float, opposed: bool | None, dt: float,

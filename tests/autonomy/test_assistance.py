@@ -8,6 +8,7 @@ from pydrake.systems.analysis import Simulator
 from drake_sa.autonomy.assistance import (
     OverrideParams,
     assistance_share,
+    held_push,
     kept_share,
     override_clock,
     predict_then_act_belief,
@@ -213,6 +214,22 @@ def test_kept_share_by_hand():
     u = np.array([0, 0, 0.2, 0.1, 0, 0])
     assert kept_share(u, [0, 0, 0.1, 0.1, 0, 0], SCALING) == pytest.approx(0.75, abs=1e-15)
     assert np.isnan(kept_share(np.zeros(6), u, SCALING))
+
+
+def test_a_push_is_held_on_its_axes_after_the_user_lets_go():
+    push, age = np.zeros(6), np.full(6, np.inf)
+    x_push = np.array([0.0, 0.0, 0.0, -0.1, 0.0, 0.0])
+    push, age = held_push(push, age, x_push, 0.025, 2.0)
+    np.testing.assert_array_equal(push, x_push)
+    # A mode switch: z pushed now; x's push is held, 0.025 s older per tick ...
+    z_push = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.05])
+    for _ in range(80):                               # 2 s
+        push, age = held_push(push, age, z_push, 0.025, 2.0)
+    np.testing.assert_array_equal(push, [0, 0, 0, -0.1, 0, 0.05])
+    assert age[3] == pytest.approx(2.0, abs=1e-9) and age[5] == 0.0
+    # ... and dropped once older than 2 s.
+    push, age = held_push(push, age, z_push, 0.025, 2.0)
+    np.testing.assert_array_equal(push, z_push)
 
 
 def test_the_override_clock_and_the_share_it_leaves():

@@ -16,6 +16,7 @@ from drake_sa.autonomy.assistance import (
     assistance_share,
     clip_to_scaling,
     combine,
+    held_push,
     kept_share,
     match_user_speed,
     override_clock,
@@ -94,6 +95,9 @@ class AssistanceController(LeafSystem):
             "goal_evaluation", AbstractValue.Make(GoalEvaluation(
             *[np.zeros(G)] * 3, np.zeros((G, 6)))))
         self._clock = self.DeclareDiscreteState(1)
+        # The user's latest push per axis and its age [s] (held_push); never pushed: age ∞.
+        self._push = self.DeclareDiscreteState(np.zeros(6))
+        self._push_age = self.DeclareDiscreteState(np.full(6, np.inf))
         if self._override is not None:
             self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update_clock)
         # The policy's command, computed once per input change, serves the clock and the outputs.
@@ -121,8 +125,15 @@ class AssistanceController(LeafSystem):
                                 self._override)
 
     def _update_clock(self, context: Context, state: DiscreteValues) -> None:
-        kept = kept_share(self._V_WE_user_input.Eval(context),
-                          self._policy_command.Eval(context), self._scaling)
+        user = self._V_WE_user_input.Eval(context)
+        push, age = held_push(context.get_discrete_state(self._push).value(),
+                              context.get_discrete_state(self._push_age).value(), user,
+                              self._period, self._override.push_hold_s)
+        state.set_value(self._push, push)
+        state.set_value(self._push_age, age)
+        # Without a push now, the clock holds; with one, the held pushes of the other axes count.
+        kept = (math.nan if not np.any(user != 0.0)
+                else kept_share(push, self._policy_command.Eval(context), self._scaling))
         opposed = None if math.isnan(kept) else bool(kept < self._override.kept_below)
         clock = context.get_discrete_state(self._clock).value()[0]
         state.set_value(self._clock, [override_clock(clock, opposed, self._period,
