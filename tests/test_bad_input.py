@@ -77,6 +77,8 @@ class Yaml:
     expected: str
     at: str = ""
     encoding: str = "utf-8"
+    #: More command-line arguments (a flag that overrides the key).
+    args: tuple[str, ...] = ()
 
     def write(self, tmp: Path) -> tuple[Path, int]:
         assert DEFAULT_TEXT.count(self.old) == 1, self.old
@@ -116,7 +118,10 @@ CLI_CASES = [
     Cli("an unknown sweep field", ("study", "--sweep", "nope=1"),
         "argument --sweep: unknown sweep field 'nope'"),
     Cli("a not-a-number real-time rate", ("simulate", "--realtime", "nan"),
-        "argument --realtime: must be in [0, 100]"),
+        "argument --realtime: must be 0 (as fast as possible) or in [0.1, 100]"),
+    Cli("a real-time rate of 1e-9 (a trial of 30 years)", ("simulate", "--realtime", "1e-9"),
+        "argument --realtime: must be 0 (as fast as possible) or in [0.1, 100] (0.1 is ten "
+        "times slower than real time), got 1e-09"),
     Cli("a negative bench time", ("bench", "--sim-time", "-1"),
         "argument --sim-time: must be in (0, 3600] s"),
     # Replay's numbers, refused by the parser before any episode is read.
@@ -238,10 +243,40 @@ YAML_CASES = [
          "must be in [0.0001, 0.01] s (a discrete plant; 0 would be a continuous one"),
     Yaml("1 µs fixations", *before_duration("gaze: {user: {fixation_mean_s: 1.0e-6}}"),
          "gaze.user.fixation_mean_s", "must be in [0.05, 10] s"),
+    # Hangs and tracebacks before: the readers' own bounds.
+    Yaml("an alias bomb (9^9 values)", *before_duration(
+        "bomb: [&a [x, x, x, x, x, x, x, x, x], "
+        + ", ".join(f"&{b} [{', '.join([f'*{a}'] * 9)}]" for a, b in zip("abcdefgh", "bcdefghi"))
+        + "]"), "", "more than 100,000 values once its aliases are expanded"),
+    Yaml("an alias inside its own anchor", *before_duration("loop: &a [*a]"), "",
+         "nested more than 64 levels deep once its aliases are expanded"),
+    Yaml("1,000 levels of nesting", *before_duration("gaze: " + "[" * 1000 + "]" * 1000), "",
+         "nested more than 64 levels deep"),
+    # A file's bad value is an error even when a flag overrides it (the next run would use it).
+    Yaml("a negative duration under --duration", "duration: 30.0", "duration: -5", "duration",
+         "must be in (0, 3600] s (a trial's time limit; an hour at most), got -5.0",
+         args=("--duration", "0.5")),
+    Yaml("a duration of 1e300 under --duration", "duration: 30.0", "duration: 1e300",
+         "duration", "must be in (0, 3600] s", args=("--duration", "0.5")),
+    Yaml("a NaN duration under --duration (not blamed on the flag)", "duration: 30.0",
+         "duration: .nan", "duration", "must be in (0, 3600] s", args=("--duration", "0.5")),
+    # Drake's vectors and angles: pybind's message had no key or line; 1e300° was accepted.
+    Yaml("a translation of two numbers", "translation: [0.55, 0.0, 0.0]",
+         "translation: [0.55, 0.0]", "directives[3].add_weld.X_PC.translation",
+         "needs 3 numbers, got 2"),
+    Yaml("a rotation of 1e300 degrees", "deg: [0.0, 0.0, 20.0]", "deg: [0.0, 0.0, 1e300]",
+         "directives[5].add_model.default_free_body_pose.body.rotation.deg[2]",
+         "must be in [-360, 360] deg (a full turn either way), got 1e+300"),
+    # Each gain list blamed for its own length (three kp gains were blamed on robot.kd).
+    Yaml("three kp gains", *before_duration("robot: {kp: [400, 800, 400]}"), "robot.kp",
+         "needs one gain per actuator of 'jaco' (10), got 3"),
+    Yaml("three kd gains", *before_duration("robot: {kd: [40, 80, 40]}"), "robot.kd",
+         "needs one gain per actuator of 'jaco' (10), got 3"),
 ]
 
 #: The scenario cases that also go through a subprocess: one of each failure stage.
 YAML_SUBPROCESS = ("a huge gaze sigma", "a duplicated key", "a file that is not UTF-8",
+                   "an alias bomb (9^9 values)", "1,000 levels of nesting",
                    "a joint position of 100 rad")
 
 
@@ -297,7 +332,7 @@ def test_a_bad_scenario(case: Yaml, tmp_path: Path, capsys):
     capsys.readouterr()
     start = time.perf_counter()
     code = main(["simulate", "--scenario", str(path), "--no-meshcat", "--out",
-                 str(tmp_path / "out")])
+                 str(tmp_path / "out"), *case.args])
     elapsed = time.perf_counter() - start
     captured = capsys.readouterr()
     error = assert_one_error_line(code, captured.err, captured.out, elapsed, tmp_path)

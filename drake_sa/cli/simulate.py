@@ -6,14 +6,30 @@ import argparse
 import sys
 from pathlib import Path
 
-from drake_sa.cli.outputs import DURATION, SEED, check_out_dir, default_out_dir, number
+from drake_sa.cli.outputs import DURATION, SEED, check_out_dir, default_out_dir
 from drake_sa.common.paths import DEFAULT_SCENARIO
 from drake_sa.errors import OptionError, ScenarioError
 from drake_sa.sim.conditions import CONDITIONS, GAZE_CONDITIONS, USER_KINDS
 from drake_sa.sim.yaml_schema import Range
 
-#: --realtime: a target rate, 0 for as fast as possible; a typo guard above.
-REALTIME = Range(0.0, 100.0, "", "0 runs as fast as possible")
+#: --realtime: a target rate (or 0, as fast as possible). Below 0.1 a trial is a slide show (the
+#: default 30 s one would take over 5 minutes; 1e-9 never ended); above 100, a typo.
+REALTIME = Range(0.1, 100.0, "", "0.1 is ten times slower than real time")
+
+
+def realtime_rate(text: str) -> float:
+    """An argparse type for --realtime: 0 (as fast as possible) or a rate in REALTIME."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if value == 0:
+        return 0.0
+    problem = REALTIME.problem(value)
+    if problem:
+        raise argparse.ArgumentTypeError("must be 0 (as fast as possible) or "
+                                         + problem.removeprefix("must be "))
+    return value
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -38,9 +54,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                    help="output folder (default: a new folder under runs/)")
     p.add_argument("--meshcat", action=argparse.BooleanOptionalAction, default=True,
                    help="serve the Meshcat view and save its recording (default: on)")
-    p.add_argument("--realtime", type=number(REALTIME), default=0.0, metavar="RATE",
-                   help="target real-time rate, e.g. 1.0 to watch live (default: as fast as "
-                   "possible)")
+    p.add_argument("--realtime", type=realtime_rate, default=0.0, metavar="RATE",
+                   help="target real-time rate in [0.1, 100], e.g. 1.0 to watch live (default: "
+                   "0, as fast as possible)")
     p.add_argument("--wait-for-browser", action=argparse.BooleanOptionalAction, default=None,
                    help="start the trial only once a browser has the Meshcat page open "
                    "(default: on for a live run, --realtime > 0 or --user meshcat, from a "

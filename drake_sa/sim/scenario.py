@@ -459,15 +459,32 @@ def load_scenario(path: str | Path = DEFAULT_SCENARIO,
     except Exception as e:  # Drake's loader raises RuntimeError / ValueError with its own words.
         raise ScenarioError(f"{path}: {e}") from None
     overrides = overrides or {}
+    in_file = Origin(str(path), index.lines)
+    _check_overridden(scenario, overrides, in_file)
     for key, (_, value) in overrides.items():
         _set(scenario, key, value)
     origin = Origin(str(path), index.lines, {key: flag for key, (flag, _) in overrides.items()})
     validate_scenario(scenario, origin)
-    # Finally any .inf/.nan the ranges do not cover (a pose in the directives, an eye parameter).
+    # Finally any .inf/.nan the ranges do not cover (a pose in the directives, an eye parameter):
+    # always the file's, so named by its line even where a flag overrides the key.
     for key in index.non_finite:
         if not _allows_infinity(key):
-            raise ScenarioError(f"{origin.where(key)}: must be a finite number")
+            raise ScenarioError(f"{in_file.where(key)}: must be a finite number")
     return scenario
+
+
+def _check_overridden(scenario: Scenario, overrides: Overrides, in_file: Origin) -> None:
+    """The file's own value of each key a flag overrides, against its range: a bad number in
+    the file is an error even when this run does not use it (the next run without the flag
+    would), named by the file's line and not by the flag."""
+    for key in overrides:
+        rng = RANGES.get(_pattern(key))
+        if rng is None or not in_file.given(key):
+            continue
+        for concrete, value in _values(scenario, key):
+            problem = None if value is None else rng.problem(value)
+            if problem:
+                raise ScenarioError(f"{in_file.where(concrete)}: {problem}")
 
 
 def _read_text(path: Path) -> str:
@@ -542,9 +559,6 @@ def validate_scenario(scenario: Scenario, source: str | Path | Origin = "<scenar
     _check_table(scenario, fail)
     _check_timing(scenario, origin, fail)
     _check_user(scenario.user, names, fail)
-    if len(scenario.robot.kp) != len(scenario.robot.kd):
-        fail("robot.kd", f"needs as many gains as robot.kp ({len(scenario.robot.kp)}), got "
-             f"{len(scenario.robot.kd)}")
     # A uniform belief must be allowed: floor <= 1/goals <= cap.
     belief, n = scenario.belief, len(scenario.goals)
     if belief.floor > 1 / n:
@@ -686,9 +700,26 @@ def _check_models(scenario: Scenario, fail: Fail) -> None:
                 frame = getattr(scenario.robot, field)
                 if not plant.HasFrameNamed(frame, instance):
                     fail(f"robot.{field}", f"model '{robot}' has no frame named '{frame}'")
+            _check_gains(scenario.robot, _num_actuators(plant, instance), fail)
         for joint_name, q in add_model.default_joint_positions.items():
             _check_joint(plant, instance, joint_name, [float(v) for v in q],
                          f"{key}.default_joint_positions.{joint_name}", fail)
+
+
+def _num_actuators(plant, instance) -> int:
+    from pydrake.multibody.tree import JointActuatorIndex
+
+    return sum(plant.get_joint_actuator(JointActuatorIndex(a)).model_instance() == instance
+               for a in range(plant.num_actuators()))
+
+
+def _check_gains(robot: RobotConfig, actuators: int, fail: Fail) -> None:
+    """One kp and one kd per actuator of the arm, each list blamed for its own length."""
+    for key in ("kp", "kd"):
+        gains = getattr(robot, key)
+        if len(gains) != actuators:
+            fail(f"robot.{key}", f"needs one gain per actuator of '{robot.model_instance}' "
+                 f"({actuators}), got {len(gains)}")
 
 
 def _parse_model(url: str, key: str, fail: Fail):

@@ -59,6 +59,39 @@ def _check_scalar(node: yaml.Node, schema: type, key: str, source: str) -> None:
     if not ok:
         raise ScenarioError(f"{_where(source, node)}: {key}: expected a {schema.__name__}, "
                             f"got {node.value!r}")
+    if schema is float and _ANGLE_KEY.search(key):
+        _check_angle(node, key, source)
+
+
+#: Angles in degrees (a rotation's rpy ``deg``, an axis-angle's ``angle_deg``) as the last part
+#: of a key: beyond a few turns a number is a typo, and at 1e300 the angle is meaningless.
+_ANGLE_KEY = re.compile(r"(^|\.)(deg|angle_deg)(\[\d+\])?$")
+
+
+def _vector_size(options: typing.Sequence[typing.Any]) -> int | None:
+    """The length Drake's ``DeterministicVector<N>`` among ``options`` fixes, if any."""
+    for option in options:
+        found = re.search(r"Vector\D*(\d+)", getattr(option, "__name__", ""))
+        if found:
+            return int(found.group(1))
+    return None
+
+
+def _check_vector(node: yaml.Node, size: int | None, key: str, source: str) -> None:
+    if not isinstance(node, yaml.SequenceNode):
+        raise ScenarioError(f"{_where(source, node)}: {key}: expected a list of numbers")
+    if size is not None and len(node.value) != size:
+        raise ScenarioError(f"{_where(source, node)}: {key}: needs {size} numbers, got "
+                            f"{len(node.value)}")
+    for i, item in enumerate(node.value):
+        _check_scalar(item, float, f"{key}[{i}]", source)
+
+
+def _check_angle(node: yaml.ScalarNode, key: str, source: str) -> None:
+    value = float(yaml.safe_load(node.value)) if node.style is None else math.nan
+    problem = ANGLE_RANGE.problem(value) if math.isfinite(value) else None  # .nan: later
+    if problem:
+        raise ScenarioError(f"{_where(source, node)}: {key}: {problem}")
 
 
 def check_node(node: yaml.Node, schema: typing.Any, key: str, source: str) -> None:
@@ -79,6 +112,10 @@ def check_node(node: yaml.Node, schema: typing.Any, key: str, source: str) -> No
             chosen = [a for a in options if tag and getattr(a, "__name__", "") == tag]
             if chosen:
                 check_node(node, chosen[0], key, source)
+            elif tag is None and np.ndarray in options and isinstance(node, yaml.SequenceNode):
+                # A plain list for Drake's vector-or-distribution (a translation, rpy angles):
+                # Drake's own message for a wrong length is pybind's, with no key or line.
+                _check_vector(node, _vector_size(options), key, source)
     elif origin in (list, typing.List, tuple) or (origin is not None
                                                  and origin.__name__ == "Sequence"):
         if not isinstance(node, yaml.SequenceNode):
@@ -91,10 +128,7 @@ def check_node(node: yaml.Node, schema: typing.Any, key: str, source: str) -> No
         for k, v in node.value:
             check_node(v, args[1] if args else typing.Any, f"{key}.{k.value}", source)
     elif schema is np.ndarray:
-        if not isinstance(node, yaml.SequenceNode):
-            raise ScenarioError(f"{_where(source, node)}: {key}: expected a list of numbers")
-        for i, item in enumerate(node.value):
-            _check_scalar(item, float, f"{key}[{i}]", source)
+        _check_vector(node, None, key, source)
     else:
         fields = _fields(schema) if isinstance(schema, type) else None
         if fields is None:
@@ -155,19 +189,90 @@ def index_node(node: yaml.Node, key: str, source: str, index: YamlIndex) -> None
         index.non_finite.append(key)
 
 
+#: The deepest nesting a document may have. The scenario's deepest values (the numbers of
+#: directives[].add_model.default_free_body_pose.body.rotation.deg) are 9 levels down; the
+#: walkers here and PyYAML's composer recurse once per level, and 1,000 levels overflowed
+#: Python's stack.
+MAX_DEPTH = 64
+#: The most values a document may hold with its aliases expanded (``*a`` repeats the ``&a``
+#: value wherever it appears). The shipped scenarios hold about 200; nine levels of
+#: ``&a [*a, ...]`` expand to 9^9, which the walkers (and Drake's loader) would visit one by one.
+MAX_VALUES = 100_000
+
+
+class _TooDeep(Exception):
+    """Raised by :class:`_BoundedLoader` at the first node nested deeper than MAX_DEPTH."""
+
+    def __init__(self, line: int) -> None:
+        super().__init__(line)
+        self.line = line
+
+
+class _BoundedLoader(yaml.SafeLoader):
+    """PyYAML's safe loader with a nesting bound: its composer recurses once per level."""
+
+    def __init__(self, stream: str) -> None:
+        super().__init__(stream)
+        self._depth = 0
+
+    def compose_node(self, parent, index):  # noqa: ANN001 (PyYAML's signature)
+        self._depth += 1
+        try:
+            if self._depth > MAX_DEPTH:
+                raise _TooDeep(self.peek_event().start_mark.line + 1)
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+
+def _compose(text: str, source: str | Path) -> yaml.Node | None:
+    """The document's node graph (aliases shared, not expanded), nesting at most MAX_DEPTH."""
+    loader = _BoundedLoader(text)
+    try:
+        return loader.get_single_node()
+    except yaml.MarkedYAMLError as e:
+        mark = e.problem_mark
+        line = f":{mark.line + 1}" if mark is not None else ""
+        raise ScenarioError(f"{source}{line}: YAML syntax error: {e.problem}") from None
+    except _TooDeep as e:
+        raise ScenarioError(f"{source}:{e.line}: nested more than {MAX_DEPTH} levels deep (a "
+                            "scenario nests 9)") from None
+    finally:
+        loader.dispose()
+
+
+def check_expansion(root: yaml.Node, source: str | Path) -> None:
+    """Raises ScenarioError if ``root`` with its aliases expanded nests deeper than MAX_DEPTH
+    (an alias inside its own anchor is a cycle, infinitely deep) or holds more than MAX_VALUES
+    values. Iterative, and stops at the bound, so a bomb costs at most MAX_VALUES steps."""
+    stack = [(root, 1)]
+    count = 0
+    while stack:
+        node, depth = stack.pop()
+        count += 1
+        if depth > MAX_DEPTH:
+            raise ScenarioError(f"{_where(source, node)}: nested more than {MAX_DEPTH} levels "
+                                "deep once its aliases are expanded (an alias inside its own "
+                                "anchor never ends)")
+        if count > MAX_VALUES:
+            raise ScenarioError(f"{_where(source, node)}: more than {MAX_VALUES:,} values once "
+                                "its aliases are expanded (a scenario holds about 200; "
+                                "each *alias repeats its &anchor's value)")
+        if isinstance(node, yaml.MappingNode):
+            stack.extend((child, depth + 1) for pair in node.value for child in pair)
+        elif isinstance(node, yaml.SequenceNode):
+            stack.extend((child, depth + 1) for child in node.value)
+
+
 def check_yaml(text: str, schema: type, source: str | Path) -> YamlIndex:
     """Parses ``text`` and checks it against ``schema``; raises ScenarioError naming ``source``.
 
     Returns where each key is, for the checks that run after loading.
     """
-    try:
-        root = yaml.compose(text, Loader=yaml.SafeLoader)
-    except yaml.MarkedYAMLError as e:
-        mark = e.problem_mark
-        line = f":{mark.line + 1}" if mark is not None else ""
-        raise ScenarioError(f"{source}{line}: YAML syntax error: {e.problem}") from None
+    root = _compose(text, source)
     if root is None:
         raise ScenarioError(f"{source}: the file is empty")
+    check_expansion(root, source)
     index = YamlIndex()
     index_node(root, "", str(source), index)
     check_node(root, schema, "", str(source))
@@ -220,3 +325,7 @@ class Range:
         why = f" ({self.why})" if self.why else ""
         kind = "an integer" if self.integer else ""
         return f"must be {kind + ' ' if kind else ''}in {self}{why}, got {value!r}"
+
+
+#: The range of an angle in degrees in the directives (see _ANGLE_KEY).
+ANGLE_RANGE = Range(-360.0, 360.0, "deg", "a full turn either way")

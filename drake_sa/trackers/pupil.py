@@ -517,6 +517,27 @@ def _unique_keys(pairs: list[tuple[str, object]]) -> dict:
     return data
 
 
+#: The deepest nesting a JSON file we read may have: episode.json and Pupil's info files nest 2
+#: levels; json's parser recurses once per level, and 1,000 levels overflowed Python's stack.
+MAX_JSON_DEPTH = 64
+_JSON_STRING = re.compile(r'"(?:[^"\\]|\\.)*"')
+
+
+def _too_deep(text: str) -> int | None:
+    """The 1-based line where ``text``'s brackets first nest deeper than MAX_JSON_DEPTH, if
+    they do (brackets inside strings do not count). Iterative, so it runs before json does."""
+    depth = 0
+    for line, row in enumerate(_JSON_STRING.sub('""', text).splitlines(), start=1):
+        for char in row:
+            if char in "[{":
+                depth += 1
+                if depth > MAX_JSON_DEPTH:
+                    return line
+            elif char in "]}":
+                depth -= 1
+    return None
+
+
 def load_json(path: Path | str) -> dict:
     """A JSON object from a UTF-8 file (a byte-order mark allowed); a syntax error, bytes that
     are not UTF-8, a key given twice or nesting too deep name the file (and line and column)."""
@@ -531,15 +552,16 @@ def load_json(path: Path | str) -> dict:
         line = raw[:e.start].count(b"\n") + 1
         raise DataFileError(path, line, None, f"not UTF-8 text (byte 0x{raw[e.start]:02x} at "
                             f"offset {e.start})") from None
+    deep = _too_deep(text)
+    if deep is not None:
+        raise DataFileError(path, deep, None, f"nested more than {MAX_JSON_DEPTH} levels deep "
+                            "(an episode's or a recording's description nests 2)")
     try:
         data = json.loads(text, object_pairs_hook=_unique_keys)
     except json.JSONDecodeError as e:
         raise DataFileError(path, e.lineno, None, f"column {e.colno}: invalid JSON ({e.msg})") from None
     except ValueError as e:                      # _unique_keys
         raise DataFileError(path, None, None, str(e)) from None
-    except RecursionError:
-        raise DataFileError(path, None, None, "nested too deeply to be an episode's or a "
-                            "recording's description") from None
     if not isinstance(data, dict):
         raise DataFileError(path, 1, None, "expected a JSON object")
     return data

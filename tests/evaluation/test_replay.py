@@ -446,7 +446,15 @@ def test_an_episode_json_that_is_not_utf8_has_a_key_twice_or_a_bom(tmp_path):
     with pytest.raises(DrakeSaError, match="the key 'units' is given twice"):
         run_cli([str(folder)])
     meta.write_text("[" * 100_000 + "]" * 100_000)
-    with pytest.raises(DrakeSaError, match="nested too deeply"):
+    with pytest.raises(DrakeSaError, match=r"episode\.json:1: nested more than 64 levels deep"):
         run_cli([str(folder)])
+    # 1,000 levels (within json's own recursion limit) and brackets in a string: the bound
+    # counts only the structure.
+    meta.write_text('{"description": "' + "[" * 1000 + '",\n "x": ' + "[" * 1000 + "]" * 1000
+                    + "}")
+    with pytest.raises(DrakeSaError, match=r"episode\.json:2: nested more than 64 levels deep"):
+        run_cli([str(folder)])
+    meta.write_text('{"description": "[[[ \\" {{{ ' + "[" * 100 + '"}')
+    assert run_cli([str(folder)]) == 0
     meta.write_bytes(b'\xef\xbb\xbf{"units": "px"}')                 # a BOM is fine
     assert run_cli([str(folder)]) == 0

@@ -237,7 +237,7 @@ def test_validate_scenario_rules():
     assert variant(success_angle=-1.0) == \
         "s.yaml: success_angle: must be in (0, π] rad, got -1.0"
     assert variant(robot=dataclasses.replace(good.robot, kd=[1.0])) == \
-        "s.yaml: robot.kd: needs as many gains as robot.kp (10), got 1"
+        "s.yaml: robot.kd: needs one gain per actuator of 'jaco' (10), got 1"
     assert variant(robot=dataclasses.replace(good.robot, velocity_limit_fraction=1.5)) == \
         "s.yaml: robot.velocity_limit_fraction: must be in (0, 1] (of the joints' speed " \
         "limits), got 1.5"
