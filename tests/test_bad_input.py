@@ -91,6 +91,11 @@ class Yaml:
         return path, lines[0]
 
 
+#: The cup's place in the default scenario, and its key.
+CUP = "body: {translation: [0.57, -0.10, 0.0]}"
+CUP_KEY = "directives[7].add_model.default_free_body_pose.body"
+
+
 def before_duration(line: str) -> tuple[str, str]:
     """(old, new) that add ``line`` (a top-level mapping) to the default scenario."""
     return "duration: 30.0\n", f"{line}\nduration: 30.0\n"
@@ -272,6 +277,33 @@ YAML_CASES = [
          "needs one gain per actuator of 'jaco' (10), got 3"),
     Yaml("three kd gains", *before_duration("robot: {kd: [40, 80, 40]}"), "robot.kd",
          "needs one gain per actuator of 'jaco' (10), got 3"),
+    # Where the objects stand (accepted before: Drake pushed them out, dropped them or flew them
+    # apart, and the trial went on).
+    *[Yaml(description, CUP, CUP.replace("[0.57, -0.10, 0.0]", place), CUP_KEY, expected,
+           at="[" + place.strip("[]") + "]")
+      for description, place, expected in (
+          ("an object under the table top", "[0.57, -0.10, -0.2]",
+           "'cup' is under the table top: its bottom is at z = -0.2 m, the top at 0 m"),
+          ("an object off the table", "[0.57, -0.90, 0.0]",
+           "'cup' at (0.57, -0.9) m is not on the table top (its footprint must lie within "
+           "x in [0.15, 0.95] m, y in [-0.6, 0.6] m)"),
+          ("an object over the table's edge", "[0.93, -0.10, 0.0]",
+           "'cup' at (0.93, -0.1) m is not on the table top"),
+          ("an object behind the robot's base", "[-0.30, -0.10, 0.0]",
+           "'cup' at (-0.3, -0.1) m is not on the table top"),
+          ("an object inside the robot's base", "[0.0, 0.01, 0.0]",
+           "'cup' at (0, 0.01) m is inside the robot's base (at (0, 0) m, j2s7s300_link_base)"),
+          ("two objects at one point", "[0.580, 0.220, 0.0]",
+           "'cup' at (0.58, 0.22) m overlaps 'jar' at (0.58, 0.22) m"),
+          ("two objects overlapping by a centimetre", "[0.58, 0.15, 0.0]",
+           "'cup' at (0.58, 0.15) m overlaps 'jar' at (0.58, 0.22) m"),
+      )],
+    Yaml("a random layout's region off the table",
+         "randomize: false\n  region_min: [0.54, -0.32]\n  region_max: [0.82, 0.32]",
+         "randomize: true\n  region_min: [0.54, -0.32]\n  region_max: [0.82, 0.90]",
+         "layout.region_max",
+         "[0.82, 0.9] is not on the table top (x in [0.15, 0.95] m, y in [-0.6, 0.6] m)",
+         at="region_max: [0.82, 0.90]"),
 ]
 
 #: The scenario cases that also go through a subprocess: one of each failure stage.

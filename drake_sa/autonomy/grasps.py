@@ -171,7 +171,7 @@ def sample_layout(rng: np.random.Generator, radii: np.ndarray, region_min: np.nd
 WRIST_BOX_E = np.array([[-0.041, -0.041, -0.161], [0.041, 0.041, -0.044]])
 
 
-def _box_circle_gap(p_C: np.ndarray, axes: np.ndarray, half: np.ndarray, p_O: np.ndarray,
+def box_circle_gap(p_C: np.ndarray, axes: np.ndarray, half: np.ndarray, p_O: np.ndarray,
                     radius: float) -> float:
     """Distance between a rectangle (centre, unit axes as columns (2, 2), half sides) and a
     circle, negative (minus the depth of the centre inside, minus the radius) when they
@@ -181,7 +181,7 @@ def _box_circle_gap(p_C: np.ndarray, axes: np.ndarray, half: np.ndarray, p_O: np
     return float(outside if outside > 0.0 else -np.min(half - local)) - radius
 
 
-def _box_box_gap(p_C: np.ndarray, axes: np.ndarray, half: np.ndarray, p_O: np.ndarray,
+def box_box_gap(p_C: np.ndarray, axes: np.ndarray, half: np.ndarray, p_O: np.ndarray,
                  axes_O: np.ndarray, half_O: np.ndarray) -> float:
     """The separating-axis gap of two rectangles: the largest gap between their projections on
     any of their four side normals, positive exactly when they are apart (then at most their
@@ -227,10 +227,10 @@ def way_in_clearances(p_WT: np.ndarray, R_WT: np.ndarray, obstacles: list[Object
             height_gap = max(p_WC[2] - half_E[k] - obstacle.top_z,
                              obstacle.p_WG[2] - half_height - (p_WC[2] + half_E[k]))
             if obstacle.kind == "cylinder":
-                footprint_gap = _box_circle_gap(p_WC[:2], axes, half, obstacle.p_WG[:2],
+                footprint_gap = box_circle_gap(p_WC[:2], axes, half, obstacle.p_WG[:2],
                                                 float(obstacle.size[0]))
             else:
-                footprint_gap = _box_box_gap(p_WC[:2], axes, half, obstacle.p_WG[:2],
+                footprint_gap = box_box_gap(p_WC[:2], axes, half, obstacle.p_WG[:2],
                                              obstacle.R_WG[:2, :2], 0.5 * obstacle.size[:2])
             clearances[t, n] = max(footprint_gap, height_gap)
     return clearances

@@ -679,7 +679,8 @@ def _check_gaze(gaze: GazeConfig, origin: Origin, fail: Fail) -> None:
 
 
 def _check_models(scenario: Scenario, fail: Fail) -> None:
-    """The robot's frames, and every model's default joint positions within the joint's limits.
+    """The robot's frames and gains, every model's default joint positions within the joint's
+    limits, and the goal objects on the table, clear of the base and of each other.
 
     Parses the models (without geometry, about 2 ms for the JACO) so that a bad name or a
     position out of range is an error here, with its line, not a Drake exception mid-build.
@@ -704,6 +705,9 @@ def _check_models(scenario: Scenario, fail: Fail) -> None:
         for joint_name, q in add_model.default_joint_positions.items():
             _check_joint(plant, instance, joint_name, [float(v) for v in q],
                          f"{key}.default_joint_positions.{joint_name}", fail)
+    from drake_sa.sim.placement import check_placement
+
+    check_placement(scenario, fail)
 
 
 def _num_actuators(plant, instance) -> int:
