@@ -155,6 +155,21 @@ CLI_CASES = [
         "--out /dev/null: is a device"),
     Cli("study --out unwritable", ("study", "--out", UNWRITABLE), f"--out {UNWRITABLE}: /proc is "
         "not writable"),
+    # An empty path was the current folder: the study's files landed there.
+    Cli("simulate --out ''", ("simulate", "--out", ""),
+        "argument --out: must not be empty, got '' (give '.' for the current folder)"),
+    Cli("study --out ''", ("study", "--out", ""), "argument --out: must not be empty"),
+    Cli("simulate --episode-out ' '", ("simulate", "--condition", "shared_gaze", "--episode-out",
+                                       " "), "argument --episode-out: must not be empty"),
+    Cli("bench --json ''", ("bench", "--json", ""), "argument --json: must not be empty"),
+    # --resume only continues a study: elsewhere it silently started a fresh one.
+    Cli("--resume on a missing folder", ("study", "--resume", "--out", "{tmp}/missing"),
+        "--resume --out {tmp}/missing: no such folder (run without --resume to start the study "
+        "there)"),
+    Cli("--resume on an empty folder", ("study", "--resume", "--out", "{dir}"),
+        "--resume --out {dir}: an empty folder (no trials.jsonl; run without --resume"),
+    Cli("--resume on a folder that is not a study's", ("study", "--resume", "--out", "{tmp}"),
+        "--resume --out {tmp}: not a study's folder (no trials.jsonl;"),
     Cli("bench --json at a folder", ("bench", "--json", "{dir}"), "--json {dir}: is a folder"),
     Cli("bench --json under a file", ("bench", "--json", "{file}/x.json"),
         "--json {file}/x.json: {file} is a file"),

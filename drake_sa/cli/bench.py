@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import argparse
 import json
-from pathlib import Path
 
-from drake_sa.cli.outputs import check_out_file, integer, number
+from drake_sa.cli.outputs import check_out_file, integer, nonempty_path, number
 from drake_sa.errors import OptionError
 from drake_sa.sim.yaml_schema import Range
 
@@ -22,7 +21,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "run interleaved over several repeats (median and spread), milliseconds per simulated "
         "second of each stage, study throughput with 1 and 2 jobs, and the policy's cost per "
         "tick. Figures, not pass/fail: compare the ratios measured in one run.")
-    p.add_argument("--json", type=Path, default=None, metavar="PATH",
+    p.add_argument("--json", type=nonempty_path, default=None, metavar="PATH",
                    help="also write every figure (each repeat included) as JSON")
     p.add_argument("--sim-time", type=SIM_TIME, default=3.0,
                    help="simulated seconds of (a) and (b) per repeat (default: %(default)s)")

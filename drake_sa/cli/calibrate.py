@@ -7,7 +7,7 @@ import argparse
 import os
 from pathlib import Path
 
-from drake_sa.cli.outputs import DURATION, SEED, check_out_dir, default_out_dir
+from drake_sa.cli.outputs import DURATION, SEED, check_out_dir, default_out_dir, nonempty_path
 from drake_sa.cli.study import JOBS, SCENES, USERS
 from drake_sa.common.paths import DIAGRAMS_DIR
 from drake_sa.errors import OptionError
@@ -48,7 +48,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                    "wrote): its people's share of gaze on the target before a grasp and their "
                    "gaze lead go in the real-people column (default: those rows say it was "
                    "not given)")
-    p.add_argument("--out", type=Path, default=None,
+    p.add_argument("--out", type=nonempty_path, default=None,
                    help="output folder (default: a new folder under runs/)")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True,
                    help="show the joystick study's progress bar (default: on)")

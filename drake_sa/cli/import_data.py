@@ -16,6 +16,7 @@ import logging
 import sys
 from pathlib import Path
 
+from drake_sa.cli.outputs import nonempty_path
 from drake_sa.errors import DataFileError, DrakeSaError
 
 _log = logging.getLogger(__name__)
@@ -40,7 +41,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "event per grasp of a block from the stock.")
     p.add_argument("format", choices=FORMATS, help="the dataset's format")
     p.add_argument("source", type=Path, metavar="SRC", help="the dataset folder")
-    p.add_argument("--out", type=Path, required=True, metavar="DIR",
+    p.add_argument("--out", type=nonempty_path, required=True, metavar="DIR",
                    help="where to write the episode folders (created)")
     p.add_argument("--participants", type=_ids, default=None, metavar="ID,...",
                    help="only these participants (default: all)")

@@ -121,6 +121,15 @@ def number(limits: Range) -> typing.Callable[[str], float]:
     return parse
 
 
+def nonempty_path(text: str) -> Path:
+    """An argparse type: a path that is not empty (``Path("")`` would be the current folder, so
+    ``--out ""``, an unset shell variable, wrote there)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError(f"must not be empty, got {text!r} (give '.' for the "
+                                         "current folder)")
+    return Path(text)
+
+
 #: Options shared by several commands.
 SEED = integer(Range(0, MAX_SEED, integer=True))
 DURATION = number(DURATION_RANGE)

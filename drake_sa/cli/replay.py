@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_sa.cli.outputs import check_out_dir, check_out_file, integer, number
+from drake_sa.cli.outputs import check_out_dir, check_out_file, integer, nonempty_path, number
 from drake_sa.common.confidence import DEFAULT_MIN_CONFIDENCE
 from drake_sa.errors import ReplayError
 from drake_sa.evaluation.fitting import OBJECTIVES, cross_validate, fit_baseline, fit_model
@@ -134,7 +134,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    metavar="N",
                    help="bootstrap draws over participants for the 95%% intervals "
                    "(default: %(default)s)")
-    p.add_argument("--json", type=Path, default=None, metavar="PATH", help="write the report here")
+    p.add_argument("--json", type=nonempty_path, default=None, metavar="PATH",
+                   help="write the report here")
     p.add_argument("--per-event", type=Path, default=None, metavar="CSV",
                    help="write episode, event, lead, true, predicted, p_true per query")
     p.add_argument("--plots", type=Path, default=None, metavar="DIR",

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from drake_sa.cli.outputs import DURATION, SEED, check_out_dir, default_out_dir
+from drake_sa.cli.outputs import DURATION, SEED, check_out_dir, default_out_dir, nonempty_path
 from drake_sa.common.paths import DEFAULT_SCENARIO
 from drake_sa.errors import OptionError, ScenarioError
 from drake_sa.sim.conditions import CONDITIONS, GAZE_CONDITIONS, USER_KINDS
@@ -47,10 +47,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                    "--realtime 1)")
     p.add_argument("--duration", type=DURATION, default=None,
                    help="override the scenario's time limit [s]")
-    p.add_argument("--episode-out", type=Path, default=None, metavar="DIR",
+    p.add_argument("--episode-out", type=nonempty_path, default=None, metavar="DIR",
                    help="with a gaze condition: also write the trial's gaze as an episode folder "
                    "(image px; one event, the goal at the end) for drake-sa replay")
-    p.add_argument("--out", type=Path, default=None,
+    p.add_argument("--out", type=nonempty_path, default=None,
                    help="output folder (default: a new folder under runs/)")
     p.add_argument("--meshcat", action=argparse.BooleanOptionalAction, default=True,
                    help="serve the Meshcat view and save its recording (default: on)")

@@ -9,7 +9,14 @@ import socket
 import sys
 from pathlib import Path
 
-from drake_sa.cli.outputs import DURATION, SEED, check_out_dir, default_out_dir, integer
+from drake_sa.cli.outputs import (
+    DURATION,
+    SEED,
+    check_out_dir,
+    default_out_dir,
+    integer,
+    nonempty_path,
+)
 from drake_sa.common.paths import DEFAULT_SCENARIO
 from drake_sa.errors import OptionError
 from drake_sa.sim.conditions import CONDITIONS, PAPER_CONDITIONS
@@ -79,7 +86,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                    help="local process pool, or Ray tasks (pip install 'drake-sa[ray]')")
     p.add_argument("--ray-address", default=None,
                    help="Ray cluster address (default: start a local Ray runtime)")
-    p.add_argument("--out", type=Path, default=None,
+    p.add_argument("--out", type=nonempty_path, default=None,
                    help="output folder (default: a new folder under runs/)")
     p.add_argument("--resume", action="store_true",
                    help="keep the trials already in DIR/trials.jsonl (an interrupted run of the "
@@ -96,6 +103,8 @@ def run(args: argparse.Namespace) -> int:
         raise OptionError("--resume needs the --out folder of the run to resume")
     out = args.out or default_out_dir("study")
     check_out_dir(out, "--out")
+    if args.resume:
+        check_resumable(out)
     if args.ray_address is not None and args.backend != "ray":
         raise OptionError("--ray-address needs --backend ray")
     if args.backend == "ray":
@@ -130,6 +139,20 @@ def run(args: argparse.Namespace) -> int:
     print(f"Results in {out}/: " + ", ".join(sorted(p.name for p in out.iterdir()
                                                     if not p.name.startswith("."))))
     return 1 if summary["study"]["errors"] else 0
+
+
+def check_resumable(out: Path) -> None:
+    """Raises OptionError unless ``out`` is a study's folder (it holds the journal, trials.jsonl):
+    --resume on a missing, empty or other folder started a fresh study there, silently."""
+    from drake_sa.study.run import JOURNAL
+
+    if not out.is_dir():
+        raise OptionError(f"--resume --out {out}: no such folder (run without --resume to start "
+                          "the study there)")
+    if not (out / JOURNAL).is_file():
+        what = "an empty folder" if not any(out.iterdir()) else "not a study's folder"
+        raise OptionError(f"--resume --out {out}: {what} (no {JOURNAL}; run without --resume "
+                          "to start the study there)")
 
 
 def _with_user_from(scenario: Path, user_from: Path, out: Path) -> Path:

@@ -32,14 +32,15 @@ import json
 import logging
 import math
 import multiprocessing
+import os
 import re
-import signal
 import time
 from pathlib import Path
 
 import numpy as np
 
 from drake_sa.common.paths import DIAGRAMS_DIR
+from drake_sa.common.processes import worker_start
 from drake_sa.evaluation.contact_gaze import GAP_S, MARGIN_CM, WINDOW_S, episode_contact_gaze
 from drake_sa.evaluation.metrics import stabilization_time
 from drake_sa.evaluation.statistics import describe
@@ -225,10 +226,6 @@ def run_eye_trial(config: StudyConfig, spec: TrialSpec) -> dict:
     return row
 
 
-def _ignore_interrupts() -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 def run_eye_trials(config: StudyConfig, jobs: int = 1) -> list[dict]:
     """Every (user, scene) of ``config`` under its one (gaze) condition, in plan order."""
     specs = plan_trials(config)
@@ -236,7 +233,8 @@ def run_eye_trials(config: StudyConfig, jobs: int = 1) -> list[dict]:
         return [run_eye_trial(config, spec) for spec in specs]
     context = multiprocessing.get_context("spawn")  # Drake is not fork-safe once initialised
     with concurrent.futures.ProcessPoolExecutor(jobs, mp_context=context,
-                                                initializer=_ignore_interrupts) as pool:
+                                                initializer=worker_start,
+                                                initargs=(os.getpid(),)) as pool:
         return list(pool.map(run_eye_trial, [config] * len(specs), specs))
 
 

@@ -14,13 +14,13 @@ import logging
 import multiprocessing
 import os
 import platform
-import signal
 import sys
 import time
 import typing
 from collections.abc import Iterator
 from pathlib import Path
 
+from drake_sa.common.processes import worker_start
 from drake_sa.common.progress import ProgressLine
 from drake_sa.errors import DrakeSaError
 from drake_sa.evaluation.statistics import normalized_curve
@@ -155,8 +155,10 @@ def run_trials(config: StudyConfig, specs: list[TrialSpec], jobs: int = 1,
     else:
         context = multiprocessing.get_context("spawn")  # Drake is not fork-safe once initialised
         # Ctrl-C is the parent's to handle: workers ignore it, and the parent cancels the rest.
+        # They end with the parent (worker_start), so a killed study leaves no process behind.
         pool = concurrent.futures.ProcessPoolExecutor(jobs, mp_context=context,
-                                                      initializer=_ignore_interrupts)
+                                                      initializer=worker_start,
+                                                      initargs=(os.getpid(),))
         try:
             futures = {pool.submit(run_study_trial, config, spec): i
                        for i, spec in enumerate(specs)}
@@ -172,10 +174,6 @@ def run_trials(config: StudyConfig, specs: list[TrialSpec], jobs: int = 1,
             raise
         pool.shutdown()
     return results
-
-
-def _ignore_interrupts() -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _run_on_ray(config: StudyConfig, specs: list[TrialSpec], jobs: int,
@@ -202,6 +200,10 @@ def _run_on_ray(config: StudyConfig, specs: list[TrialSpec], jobs: int,
     finally:
         if started:
             ray.shutdown()
+
+
+#: The journal's file name in a study's folder (what makes a folder one --resume can continue).
+JOURNAL = "trials.jsonl"
 
 
 class TrialJournal:
@@ -265,17 +267,24 @@ def study_folder_lock(out: Path) -> Iterator[None]:
 
     A second study on the same folder is refused instead of truncating the first one's journal.
     The kernel drops the lock when its process ends, however it ends (kill -9 included), so a
-    stale lock file never blocks a later study or ``--resume``.
+    stale lock file (holding a dead process's id) never blocks a later study or ``--resume``:
+    the next study takes it over. A study that ends removes the file.
     """
     path = out / ".lock"
-    with open(path, "a+") as f:
+    while True:
+        f = open(path, "a+")
         try:
             fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             f.seek(0)
             owner = f.read().strip() or "unknown"
+            f.close()
             raise StudyFolderBusy(f"--out {out}: another study (process {owner}) is writing "
                                   "there; wait for it or choose another folder") from None
+        if _same_file(f, path):
+            break
+        f.close()  # its study ended and removed it between our open and our lock: again
+    with f:
         f.seek(0)
         f.truncate()
         f.write(f"{os.getpid()}\n")
@@ -283,7 +292,18 @@ def study_folder_lock(out: Path) -> Iterator[None]:
         try:
             yield
         finally:
+            # Removed while still held, so no study can lock the file this one is leaving.
+            with contextlib.suppress(OSError):
+                path.unlink()
             fcntl.flock(f, fcntl.LOCK_UN)
+
+
+def _same_file(f: typing.IO, path: Path) -> bool:
+    """Whether the open file ``f`` is still the one at ``path`` (not removed or replaced)."""
+    try:
+        return os.fstat(f.fileno()).st_ino == os.stat(path).st_ino
+    except FileNotFoundError:
+        return False
 
 
 def run_study(config: StudyConfig, out: Path, jobs: int = 1, backend: str = "local",
@@ -302,7 +322,7 @@ def run_study(config: StudyConfig, out: Path, jobs: int = 1, backend: str = "loc
 
 def _run_locked(config: StudyConfig, specs: list[TrialSpec], out: Path, jobs: int, backend: str,
                 ray_address: str | None, progress: bool, resume: bool) -> dict:
-    journal = TrialJournal(out / "trials.jsonl", config)
+    journal = TrialJournal(out / JOURNAL, config)
     results = journal.load(specs) if resume else {}
     if not resume:
         journal.start()

@@ -423,3 +423,83 @@ def test_a_second_study_on_the_same_folder_is_refused(tmp_path):
         assert not (tmp_path / "trials.jsonl").exists()   # refused before touching anything
     with study_folder_lock(tmp_path):   # released: the folder is free again
         pass
+
+
+def test_a_study_that_ends_removes_its_lock_and_a_stale_one_is_taken_over(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    from drake_sa.study.run import study_folder_lock
+
+    # A lock file left by a study killed with -9: its process is gone, its flock with it.
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True).stdout.strip()
+    (tmp_path / ".lock").write_text(f"{dead}\n")
+    with study_folder_lock(tmp_path):
+        assert (tmp_path / ".lock").read_text() == f"{os.getpid()}\n"
+    assert not (tmp_path / ".lock").exists()
+    with study_folder_lock(tmp_path):   # and the folder is free again
+        pass
+    assert not (tmp_path / ".lock").exists()
+
+
+def _children(pid: int) -> list[int]:
+    """The processes whose parent is ``pid`` (Linux /proc)."""
+    from pathlib import Path
+
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            found.append(int(stat.parent.name))
+    return found
+
+
+def _running(pid: int) -> bool:
+    """Alive and not a zombie (an ended process its new parent has not reaped yet)."""
+    from pathlib import Path
+
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state not in ("Z", "X")
+
+
+@pytest.mark.skipif(not __import__("sys").platform.startswith("linux"), reason="reads /proc")
+def test_a_killed_study_leaves_no_process_behind(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "study"
+    process = subprocess.Popen(
+        [sys.executable, "-m", "drake_sa.cli", "study", "--users", "6", "--scenes", "1",
+         "--conditions", "teleop,shared", "--duration", "5", "--jobs", "2", "--no-progress",
+         "--out", str(out)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    journal = out / "trials.jsonl"
+    try:
+        # Killed mid-study: the pool's two workers are in trials once the first is journaled.
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline and not (journal.exists() and journal.read_text()):
+            time.sleep(0.2)
+        children = _children(process.pid)
+        assert len(children) >= 2, children   # the workers (and the resource tracker)
+        os.kill(process.pid, signal.SIGKILL)
+        process.wait(timeout=30)
+        # A guard, not a timing: the kernel ends the workers at once, the tracker after them.
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and any(map(_running, children)):
+            time.sleep(0.2)
+        assert not [pid for pid in children if _running(pid)]
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+        process.stderr.close()
