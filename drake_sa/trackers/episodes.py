@@ -4,7 +4,7 @@ An episode is a folder::
 
     EPISODE/
       gaze.csv      t, x, y[, confidence]      t in s; confidence default 1;
-                                               empty x, y or confidence: no gaze (a blink)
+                                               empty x and y, or confidence: no gaze (a blink)
       objects.csv   t, object, x, y[, x0, y0, x1, y1, x2, y2, x3, y3]
                                                an object's position holds until its next row;
                                                empty x and y: unknown (e.g. out of view, or in the
@@ -28,7 +28,10 @@ and the column):
   events, may share one; of two rows of one object at one t, the later holds).
 - ±inf is an error in every number column (x, y, x0..y3, confidence).
 - confidence lies in [0, 1] (or is empty).
-- x and y of an object row are both numbers or both empty (gaze: either empty is no gaze).
+- x and y of a row (gaze or object) are both numbers or both empty.
+- A column that is not listed above is ignored with a warning, except one that looks like a
+  listed one the file lacks (``confidense``, ``Confidence``): that is an error, since its data
+  would be dropped silently.
 - candidates: each a known object, none listed twice, the goal among them.
 - units ``normalized`` means a surface or image spanning [0, 1]: every object position and
   corner lies in [−1, 2] (NORMALIZED_RANGE), and so does at least half of the gaze (gaze may
@@ -45,7 +48,7 @@ episode.json's keys (each optional):
                  participant-disjoint cross-validation (``drake-sa replay --cv participants``)
 
 A known key with a value of the wrong type is an error; an unknown key is a warning (and is
-dropped). Any other column in a CSV file is ignored. Any source whose gaze and objects share a 2D
+dropped). Any source whose gaze and objects share a 2D
 frame fits: a world camera image (px), a tracked surface (normalised or scaled), a screen, a table
 top in cm (:mod:`drake_sa.trackers.gaipat`). A malformed file raises
 :class:`drake_sa.trackers.pupil.DataFileError` naming the file, line and column.
@@ -56,6 +59,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import difflib
 import json
 import logging
 from collections.abc import Mapping, Sequence
@@ -63,7 +67,13 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_sa.trackers.csv_table import CsvTable, NumberTable, read_csv_table, read_number_table
+from drake_sa.trackers.csv_table import (
+    ENCODING,
+    CsvTable,
+    NumberTable,
+    read_csv_table,
+    read_number_table,
+)
 from drake_sa.trackers.pupil import (
     DataFileError,
     GazePositions,
@@ -198,11 +208,54 @@ def _check_normalized_gaze(table: NumberTable, xy: np.ndarray) -> None:
                             "(episode.json): are these pixels or a length?")
 
 
+#: Each episode file's documented columns (the module docstring): any other is unknown.
+GAZE_COLUMNS = ("t", "x", "y", "confidence")
+OBJECT_COLUMNS = ("t", "object", "x", "y") + CORNER_COLUMNS
+EVENT_COLUMNS = ("t", "object", "candidates")
+
+
+def check_header(path: Path, header: Sequence[str], documented: Sequence[str]) -> None:
+    """A column that is not documented is an error if it looks like a documented one the header
+    lacks (a misspelling, another case, stray spaces: its data would be dropped silently, e.g.
+    every gaze sample then counting as confidence 1), else a warning naming it (it is ignored)."""
+    missing = [c for c in documented if c not in header]
+    unknown = [c for c in header if c not in documented]
+    for column in unknown:
+        spelt = column.strip().lower()
+        meant = next((c for c in missing if c == spelt), None) or next(
+            iter(difflib.get_close_matches(spelt, missing, n=1, cutoff=0.75)), None)
+        if meant is not None:
+            raise DataFileError(path, 1, column, f"unknown column; did you mean {meant!r}? "
+                                f"(the columns are {', '.join(documented)})")
+    if unknown:
+        _log.warning("%s:1: column(s) %s are not %s's and are ignored (its columns: %s)", path,
+                     ", ".join(repr(c) for c in unknown), path.name, ", ".join(documented))
+
+
+def _raw_header(path: Path) -> tuple[str, ...]:
+    """The header row as written (csv_table strips the spaces around each name)."""
+    with path.open(newline="", encoding=ENCODING, errors="replace") as handle:
+        return tuple(next(csv.reader(handle), []))
+
+
+def _checked_header(path: Path, header: Sequence[str], documented: Sequence[str]) -> None:
+    """check_header on the header as written: 'confidence ' is a column the reader would take
+    as 'confidence', so a stray space is a warning naming it, not an error."""
+    check_header(path, header, documented)
+    spaced = [c for c in _raw_header(path) if c != c.strip() and c.strip() in documented]
+    if spaced:
+        _log.warning("%s:1: column name(s) %s have spaces around them; read as %s", path,
+                     ", ".join(repr(c) for c in spaced),
+                     ", ".join(repr(c.strip()) for c in spaced))
+
+
 def _read_gaze(path: Path, units: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     table = read_number_table(path, ["t", "x", "y"], optional=["confidence"])
+    _checked_header(path, table.header, GAZE_COLUMNS)
     t = _times(table, strict=True)
     xy = np.column_stack([check_finite(table, table.floats(c, allow_empty=True), c,
                                        allow_nan=True) for c in "xy"]).reshape(len(table), 2)
+    _check_both_or_neither(table, xy)
     confidence = table.floats("confidence", optional=True, allow_empty=True)
     if confidence is None:
         confidence = np.ones(len(table))
@@ -233,9 +286,20 @@ def _read_corners(table: CsvTable, xy: np.ndarray) -> np.ndarray | None:
     return values.reshape(len(table), 4, 2)
 
 
+def _check_both_or_neither(table: CsvTable | NumberTable, xy: np.ndarray) -> None:
+    """x and y of each row both numbers or both empty: one alone is a broken row, not a blink
+    (a gaze sample with x NaN and y known was taken as no gaze, silently)."""
+    half = np.isnan(xy[:, 0]) != np.isnan(xy[:, 1])
+    if np.any(half):
+        k = int(np.flatnonzero(half)[0])
+        raise DataFileError(table.path, int(table.lines[k]), "x" if np.isnan(xy[k, 0]) else "y",
+                            "x and y must both be given or both be empty")
+
+
 def _read_objects(path: Path, units: str) -> tuple[tuple[str, ...], np.ndarray, np.ndarray,
                                                    np.ndarray, np.ndarray | None]:
     table = read_csv_table(path)
+    _checked_header(path, table.header, OBJECT_COLUMNS)
     t = _times(table)
     names = table.texts("object")
     for k, name in enumerate(names):
@@ -243,11 +307,7 @@ def _read_objects(path: Path, units: str) -> tuple[tuple[str, ...], np.ndarray, 
             raise DataFileError(path, int(table.lines[k]), "object", "empty object name")
     xy = np.column_stack([check_finite(table, table.floats(c, allow_empty=True), c,
                                        allow_nan=True) for c in "xy"]).reshape(len(table), 2)
-    half = np.isnan(xy[:, 0]) != np.isnan(xy[:, 1])
-    if np.any(half):
-        k = int(np.flatnonzero(half)[0])
-        raise DataFileError(path, int(table.lines[k]), "x" if np.isnan(xy[k, 0]) else "y",
-                            "x and y must both be given or both be empty")
+    _check_both_or_neither(table, xy)
     corners = _read_corners(table, xy)
     if units == "normalized":
         _check_normalized_positions(table, xy, ("x", "y"))
@@ -262,6 +322,7 @@ def _read_objects(path: Path, units: str) -> tuple[tuple[str, ...], np.ndarray, 
 def _read_events(path: Path, objects: Sequence[str],
                  ) -> tuple[np.ndarray, np.ndarray, tuple[tuple[int, ...] | None, ...]]:
     table = read_csv_table(path)
+    _checked_header(path, table.header, EVENT_COLUMNS)
     t = _times(table)
     lookup = {name: i for i, name in enumerate(objects)}
 

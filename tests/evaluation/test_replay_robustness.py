@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import math
 from pathlib import Path
 
@@ -68,6 +69,21 @@ BAD = [
      "'cup' listed more than once"),
     ("events.csv", "t,object\n2.0,cup\n1.0,can\n", None, 3, "t",
      "times must not decrease (1.0 after 2.0)"),
+    # One coordinate alone is a broken row, not a blink.
+    ("gaze.csv", "t,x,y\n0.0,0.5,0.2\n1.0,,0.1\n", None, 3, "x",
+     "x and y must both be given or both be empty"),
+    ("gaze.csv", "t,x,y\n0.0,0.5,0.2\n1.0,0.4,nan\n", None, 3, "y",
+     "x and y must both be given or both be empty"),
+    # A misspelt or recased documented column: its data would be dropped silently (every sample
+    # then at confidence 1, every candidate list the default).
+    ("gaze.csv", "t,x,y,confidense\n0.0,0.5,0.2,0.1\n", None, 1, "confidense",
+     "unknown column; did you mean 'confidence'? (the columns are t, x, y, confidence)"),
+    ("gaze.csv", "t,x,y,Confidence\n0.0,0.5,0.2,0.1\n", None, 1, "Confidence",
+     "unknown column; did you mean 'confidence'?"),
+    ("events.csv", "t,object,candidate\n2.0,cup,cup;can\n", None, 1, "candidate",
+     "unknown column; did you mean 'candidates'?"),
+    ("objects.csv", "t,object,x,y,X0\n0,cup,0,0,1\n", None, 1, "X0",
+     "unknown column; did you mean 'x0'?"),
     # pixels declared normalized: the objects (every row) ...
     ("objects.csv", "t,object,x,y\n0,cup,0.2,0.3\n0,can,640,360\n", {"units": "normalized"}, 3,
      "x", "640 is outside [-1, 2], but the units are 'normalized' (episode.json): are these "
@@ -87,9 +103,21 @@ def test_bad_data_names_file_line_and_column(tmp_path, name, text, meta, line, c
         (folder / "objects.csv").write_text("t,object,x,y\n0,cup,0.5,0.5\n0,can,0.1,0.9\n")
     with pytest.raises(DataFileError) as info:
         read_episode(folder)
-    assert str(info.value) == f"{folder / name}:{line}: column {column!r}: {message}"
+    assert str(info.value).startswith(f"{folder / name}:{line}: column {column!r}: {message}")
     with pytest.raises(DrakeSaError, match="^" + str(folder / name).replace(".", r"\.")):
         run_cli([str(folder)])                 # the command: one line, exit status 2, no trace
+
+
+def test_an_undocumented_column_or_a_spaced_name_is_a_warning(tmp_path, caplog):
+    folder = episode(tmp_path / "ep", gaze="t,x,y,confidence ,pupil_mm\n0.0,0.5,0.2,0.2,3\n"
+                     "1.0,0.0,0.1,0.9,3\n1.9,0.1,0.0,0.8,3\n")
+    with caplog.at_level(logging.WARNING):
+        got = read_episode(folder)
+    gaze = folder / "gaze.csv"
+    assert f"{gaze}:1: column(s) 'pupil_mm' are not gaze.csv's and are ignored" in caplog.text
+    assert f"{gaze}:1: column name(s) 'confidence ' have spaces around them; read as " \
+           "'confidence'" in caplog.text
+    np.testing.assert_array_equal(got.gaze_confidence, [0.2, 0.9, 0.8])   # read, not dropped
 
 
 def test_normalized_gaze_may_leave_the_surface_sometimes(tmp_path):
