@@ -280,6 +280,13 @@ YAML_CASES = [
          "duration", "must be in (0, 3600] s", args=("--duration", "0.5")),
     Yaml("a NaN duration under --duration (not blamed on the flag)", "duration: 30.0",
          "duration: .nan", "duration", "must be in (0, 3600] s", args=("--duration", "0.5")),
+    # Found by tests/test_fuzz.py: PyYAML's reader error was a traceback, a scalar translation
+    # pybind's four-line message.
+    Yaml("a control character", "seed: 0", "seed: 0\x1f", "",
+         "YAML syntax error: the character U+001F is not allowed in YAML"),
+    Yaml("a translation that is one number", "translation: [0.55, 0.0, 0.0]",
+         "translation: 0x10", "directives[3].add_weld.X_PC.translation",
+         "expected a list of numbers"),
     # Drake's vectors and angles: pybind's message had no key or line; 1e300° was accepted.
     Yaml("a translation of two numbers", "translation: [0.55, 0.0, 0.0]",
          "translation: [0.55, 0.0]", "directives[3].add_weld.X_PC.translation",

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 import os
-from pathlib import Path
 
 from drake_sa.cli.outputs import DURATION, SEED, check_out_dir, default_out_dir, nonempty_path
 from drake_sa.cli.study import JOBS, SCENES, USERS
@@ -26,10 +25,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "the eye trials' gaze before the hand's contact beside real people's before their "
         "grasps, by one scorer on the table plane. Writes calibration.md, calibration.json, "
         "eyes.csv, eyes.json, eye_episodes/ and the joystick study's folder.")
-    p.add_argument("--scenario", type=Path, default=HARMONIC_SCENARIO,
+    p.add_argument("--scenario", type=nonempty_path, default=HARMONIC_SCENARIO,
                    help="scenario YAML (default: %(default)s, whose user: block is the "
                    "calibrated user)")
-    p.add_argument("--user-from", type=Path, default=None, metavar="YAML",
+    p.add_argument("--user-from", type=nonempty_path, default=None, metavar="YAML",
                    help="use this scenario's user: block on --scenario's layout, e.g. "
                    "--scenario diagrams/dense.yaml --user-from diagrams/harmonic.yaml")
     p.add_argument("--users", type=USERS, default=10,
@@ -43,7 +42,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                    help="override the scenario's per-trial time limit [s]")
     p.add_argument("--eyes", action=argparse.BooleanOptionalAction, default=True,
                    help="also run the eye trials (shared_gaze) (default: on)")
-    p.add_argument("--gaipat", type=Path, default=None, metavar="DIR",
+    p.add_argument("--gaipat", type=nonempty_path, default=None, metavar="DIR",
                    help="the GAIPAT dataset's folder (or the episodes drake-sa import gaipat "
                    "wrote): its people's share of gaze on the target before a grasp and their "
                    "gaze lead go in the real-people column (default: those rows say it was "

@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
-from pathlib import Path
 
 from drake_sa.cli.outputs import nonempty_path
 from drake_sa.errors import DataFileError, DrakeSaError
@@ -40,7 +39,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "participants/ID/FIGURE/table recording of a GAIPAT folder, in cm on the table plane, one "
         "event per grasp of a block from the stock.")
     p.add_argument("format", choices=FORMATS, help="the dataset's format")
-    p.add_argument("source", type=Path, metavar="SRC", help="the dataset folder")
+    p.add_argument("source", type=nonempty_path, metavar="SRC", help="the dataset folder")
     p.add_argument("--out", type=nonempty_path, required=True, metavar="DIR",
                    help="where to write the episode folders (created)")
     p.add_argument("--participants", type=_ids, default=None, metavar="ID,...",

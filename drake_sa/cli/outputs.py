@@ -123,10 +123,13 @@ def number(limits: Range) -> typing.Callable[[str], float]:
 
 def nonempty_path(text: str) -> Path:
     """An argparse type: a path that is not empty (``Path("")`` would be the current folder, so
-    ``--out ""``, an unset shell variable, wrote there)."""
+    ``--out ""``, an unset shell variable, wrote there) and holds no NUL (no file name can, and
+    the OS calls raise ValueError on one)."""
     if not text.strip():
         raise argparse.ArgumentTypeError(f"must not be empty, got {text!r} (give '.' for the "
                                          "current folder)")
+    if "\0" in text:
+        raise argparse.ArgumentTypeError(f"a path cannot hold a NUL character, got {text!r}")
     return Path(text)
 
 

@@ -78,13 +78,14 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "lead times before it, and over time (every --over-time-step from the previous grasp), "
         "with two baselines (the candidate nearest the last confident sample; the most "
         "dwelled-on candidate of the last 5 s).")
-    p.add_argument("episodes", nargs="+", type=Path, metavar="EPISODE", help="episode folders")
+    p.add_argument("episodes", nargs="+", type=nonempty_path, metavar="EPISODE",
+                   help="episode folders")
     p.add_argument("--model", choices=MODELS, default=None,
                    help="attention (default: soft dwell votes with two-time-scale forgetting, "
                    "the package's fitted parameters), kalman or hmm (the per-frame exp(-d/sigma) "
                    "likelihood smoothed), none (the last frame)")
     p.add_argument("--filter", choices=MODELS[1:], default=None, help="same as --model")
-    p.add_argument("--params", type=Path, default=None, metavar="JSON",
+    p.add_argument("--params", type=nonempty_path, default=None, metavar="JSON",
                    help=f"attention: a parameter file (default: {PARAMS_FILE.name} in the package)")
     p.add_argument("--sigma", type=float, default=None,
                    help="sigma in the episodes' units (default: attention's fitted one; else "
@@ -128,7 +129,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                                                lo_open=True)), default=0.3, metavar="S",
                    help="Nelder-Mead's first step in log parameters (default: %(default)s; "
                    "smaller when the start is already near the optimum)")
-    p.add_argument("--save-params", type=Path, default=None, metavar="JSON",
+    p.add_argument("--save-params", type=nonempty_path, default=None, metavar="JSON",
                    help="with --fit and --model attention: write the fitted parameter file")
     p.add_argument("--bootstrap", type=integer(Range(1, 1_000_000, integer=True)), default=2000,
                    metavar="N",
@@ -136,9 +137,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    "(default: %(default)s)")
     p.add_argument("--json", type=nonempty_path, default=None, metavar="PATH",
                    help="write the report here")
-    p.add_argument("--per-event", type=Path, default=None, metavar="CSV",
+    p.add_argument("--per-event", type=nonempty_path, default=None, metavar="CSV",
                    help="write episode, event, lead, true, predicted, p_true per query")
-    p.add_argument("--plots", type=Path, default=None, metavar="DIR",
+    p.add_argument("--plots", type=nonempty_path, default=None, metavar="DIR",
                    help="write accuracy_vs_lead.png, reliability.png and (over time) "
                    "reliability_over_time.png here")
     p.set_defaults(run=run)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 from drake_sa.cli.outputs import DURATION, SEED, check_out_dir, default_out_dir, nonempty_path
 from drake_sa.common.paths import DEFAULT_SCENARIO
@@ -36,7 +35,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("simulate", help="run one trial and write its results",
                               description="Run one trial of a scenario and write metrics.json, "
                               "trace.csv and (with Meshcat) recording.html into the output folder.")
-    p.add_argument("--scenario", type=Path, default=DEFAULT_SCENARIO,
+    p.add_argument("--scenario", type=nonempty_path, default=DEFAULT_SCENARIO,
                    help="scenario YAML file (default: %(default)s)")
     p.add_argument("--condition", choices=CONDITIONS, default="teleop",
                    help="who commands the arm (default: %(default)s)")

@@ -56,9 +56,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "study", help="run the paired comparison of conditions over simulated users",
         description="Run every (simulated user, randomised scene) pair under every condition and "
         "write trials.csv, p_true.csv, summary.md, summary.json, run.json and PNG plots.")
-    p.add_argument("--scenario", type=Path, default=DEFAULT_SCENARIO,
+    p.add_argument("--scenario", type=nonempty_path, default=DEFAULT_SCENARIO,
                    help="base scenario YAML (default: %(default)s)")
-    p.add_argument("--user-from", type=Path, default=None, metavar="YAML",
+    p.add_argument("--user-from", type=nonempty_path, default=None, metavar="YAML",
                    help="run this scenario's user: block on --scenario's layout, e.g. "
                    "--scenario diagrams/dense.yaml --user-from diagrams/harmonic.yaml (the "
                    "calibrated user); the merged scenario is written into --out")

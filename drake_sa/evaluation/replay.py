@@ -45,6 +45,7 @@ from collections.abc import Callable, Mapping, Sequence
 import numpy as np
 
 from drake_sa.common.confidence import DEFAULT_MIN_CONFIDENCE
+from drake_sa.errors import ReplayError
 from drake_sa.evaluation.statistics import bootstrap_means
 from drake_sa.gaze.attention import (
     AttentionFilter,
@@ -215,7 +216,7 @@ def over_time_times(event_t: np.ndarray, first_t: float, step: float,
     event_t = np.asarray(event_t, dtype=float)
     starts = np.concatenate([[first_t], event_t[:-1]])
     length = event_t - starts
-    steps = np.floor(length / step + TIME_TOLERANCE)
+    steps = np.floor(np.maximum(length, 0.0) / step + TIME_TOLERANCE)  # -1e308 / step: -inf
     count = np.where(length >= 0.0, steps + 1, 0).astype(np.int64)
     event = np.repeat(np.arange(event_t.size), count)
     first_of_event = np.repeat(np.cumsum(count) - count, count)
@@ -233,6 +234,8 @@ def _over_time_dwell(ep: Episode, good: np.ndarray, durations: np.ndarray, where
     rounding."""
     n, g = where.shape[:2]
     dwell = np.zeros((n, g))
+    if n == 0:  # every grasp before its interval's start: np.split would give one empty run
+        return dwell
     same = np.all((where[1:] == where[:-1]) | (np.isnan(where[1:]) & np.isnan(where[:-1])),
                   axis=(1, 2))
     runs = np.split(np.arange(n), np.flatnonzero(~same) + 1)
@@ -256,6 +259,29 @@ def _over_time_dwell(ep: Episode, good: np.ndarray, durations: np.ndarray, where
     return dwell
 
 
+#: The most over-time queries one episode may ask for: 100 hours of grasps at the default 0.1 s.
+#: An event time far from the gaze (1e7 s, a clock in ms or ns) would otherwise allocate
+#: arrays of billions of queries, or overflow their count.
+MAX_OVER_TIME_QUERIES = 3_600_000
+
+
+def _check_over_time_count(ep: Episode, step: float) -> None:
+    """Raises ReplayError if ``ep``'s over-time queries every
+    ``step`` s would exceed MAX_OVER_TIME_QUERIES, naming the event that asks for most."""
+    starts = np.concatenate([[float(ep.gaze_t[0])], ep.event_t[:-1]])
+    with np.errstate(over="ignore", invalid="ignore"):
+        length = np.maximum(ep.event_t - starts, 0.0)
+        total = float(np.sum(length / step))
+    if not total <= MAX_OVER_TIME_QUERIES:  # also NaN
+        k = int(np.argmax(length))
+        after = "the event before it" if k else "the first gaze sample"
+        raise ReplayError(f"episode {ep.name}: events.csv: event {k + 1} (t = {ep.event_t[k]:g} "
+                          f"s) is {length[k]:g} s after {after}: over-time queries every "
+                          f"{step:g} s would number {total:.3g} (at most "
+                          f"{MAX_OVER_TIME_QUERIES:,}); are the times in seconds? "
+                          "(--over-time-step 0: none)")
+
+
 def _over_time_queries(ep: Episode, e: int, step: float, cands_of: np.ndarray, good: np.ndarray,
                        durations: np.ndarray, unit_sigma: float) -> dict[str, np.ndarray]:
     """Episode ``e``'s over-time queries, the arrays of :class:`Prepared` for them, vectorised
@@ -264,6 +290,7 @@ def _over_time_queries(ep: Episode, e: int, step: float, cands_of: np.ndarray, g
     if not ep.gaze_t.size or not ep.num_events:
         return {}
     g, num_g = len(ep.objects), cands_of.shape[1]
+    _check_over_time_count(ep, step)
     event, t_q, start = over_time_times(ep.event_t, float(ep.gaze_t[0]), step)
     length = ep.event_t[event] - start
     elapsed = t_q - start

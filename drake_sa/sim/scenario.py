@@ -457,7 +457,7 @@ def load_scenario(path: str | Path = DEFAULT_SCENARIO,
     try:
         scenario = yaml_load_typed(schema=Scenario, data=text, defaults=Scenario())
     except Exception as e:  # Drake's loader raises RuntimeError / ValueError with its own words.
-        raise ScenarioError(f"{path}: {e}") from None
+        raise ScenarioError(f"{path}: {' '.join(str(e).split())}") from None  # on one line
     overrides = overrides or {}
     in_file = Origin(str(path), index.lines)
     _check_overridden(scenario, overrides, in_file)

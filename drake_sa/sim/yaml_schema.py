@@ -112,10 +112,13 @@ def check_node(node: yaml.Node, schema: typing.Any, key: str, source: str) -> No
             chosen = [a for a in options if tag and getattr(a, "__name__", "") == tag]
             if chosen:
                 check_node(node, chosen[0], key, source)
-            elif tag is None and np.ndarray in options and isinstance(node, yaml.SequenceNode):
-                # A plain list for Drake's vector-or-distribution (a translation, rpy angles):
-                # Drake's own message for a wrong length is pybind's, with no key or line.
+            elif tag is None and np.ndarray in options:
+                # Untagged, Drake's vector-or-distribution (a translation, rpy angles) is a
+                # plain list: Drake's own message for another length or a scalar is pybind's,
+                # with no key or line.
                 _check_vector(node, _vector_size(options), key, source)
+            elif tag is None and float in options:
+                _check_scalar(node, float, key, source)  # a number-or-distribution, untagged
     elif origin in (list, typing.List, tuple) or (origin is not None
                                                  and origin.__name__ == "Sequence"):
         if not isinstance(node, yaml.SequenceNode):
@@ -227,18 +230,24 @@ class _BoundedLoader(yaml.SafeLoader):
 
 def _compose(text: str, source: str | Path) -> yaml.Node | None:
     """The document's node graph (aliases shared, not expanded), nesting at most MAX_DEPTH."""
-    loader = _BoundedLoader(text)
+    loader = None
     try:
+        loader = _BoundedLoader(text)   # PyYAML's reader refuses control characters here
         return loader.get_single_node()
     except yaml.MarkedYAMLError as e:
         mark = e.problem_mark
         line = f":{mark.line + 1}" if mark is not None else ""
         raise ScenarioError(f"{source}{line}: YAML syntax error: {e.problem}") from None
+    except yaml.reader.ReaderError as e:
+        line = text[:e.position].count("\n") + 1
+        raise ScenarioError(f"{source}:{line}: YAML syntax error: the character "
+                            f"U+{e.character:04X} is not allowed in YAML") from None
     except _TooDeep as e:
         raise ScenarioError(f"{source}:{e.line}: nested more than {MAX_DEPTH} levels deep (a "
                             "scenario nests 9)") from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
 
 
 def check_expansion(root: yaml.Node, source: str | Path) -> None:

@@ -108,6 +108,21 @@ def test_bad_data_names_file_line_and_column(tmp_path, name, text, meta, line, c
         run_cli([str(folder)])                 # the command: one line, exit status 2, no trace
 
 
+def test_an_event_far_from_the_gaze_is_refused_or_has_no_over_time_queries(tmp_path):
+    # 1e7 s after the gaze (a clock in another unit): 1e8 over-time queries every 0.1 s; 1e308
+    # overflowed their count.
+    for t in ("1e7", "1e308"):
+        folder = episode(tmp_path / t, events=f"t,object\n{t},cup\n")
+        with pytest.raises(DrakeSaError, match=rf"episode {t}: events.csv: event 1 \(t = "
+                           r".* s after the first gaze sample: over-time queries every 0.1 s "
+                           r"would number .* \(at most 3,600,000\); are the times in seconds"):
+            run_cli([str(folder)])
+    assert run_cli([str(tmp_path / "1e7"), "--over-time-step", "0"]) == 0   # leads only: fine
+    # Long before the first gaze sample: no over-time queries (their arrays were indexed empty).
+    folder = episode(tmp_path / "before", events="t,object\n-1e308,cup\n")
+    assert run_cli([str(folder)]) == 0
+
+
 def test_an_undocumented_column_or_a_spaced_name_is_a_warning(tmp_path, caplog):
     folder = episode(tmp_path / "ep", gaze="t,x,y,confidence ,pupil_mm\n0.0,0.5,0.2,0.2,3\n"
                      "1.0,0.0,0.1,0.9,3\n1.9,0.1,0.0,0.8,3\n")
