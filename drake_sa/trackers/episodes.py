@@ -84,6 +84,7 @@ from drake_sa.trackers.pupil import (
     check_order,
     load_json,
     marker_tracks,
+    world_timing_problems,
 )
 
 _log = logging.getLogger(__name__)
@@ -516,6 +517,9 @@ def episode_from_world(gaze: GazePositions, detections: MarkerDetections,
     position is its marker centre in each world frame where the marker is detected, from that
     frame's timestamp, and unknown (an empty row) from the first frame where it is not.
     """
+    for problem in world_timing_problems(np.asarray(world_timestamps, dtype=float),
+                                         gaze.timestamp, "world_timestamps", gaze.path):
+        _log.warning(problem)
     tracks = marker_tracks(detections, marker_objects)
     object_rows: dict[str, list[tuple[float, float, float]]] = {}
     for name, per_frame in tracks.items():

@@ -76,6 +76,7 @@ __all__ = [
     "read_marker_detections",
     "read_surface_gaze",
     "read_world_timestamps",
+    "world_timing_problems",
     "surface_name",
     "world_video_size",
 ]
@@ -485,6 +486,34 @@ def read_world_timestamps(path: Path | str) -> np.ndarray:
         raise DataFileError(path, None, None, f"index {k}: timestamps must not decrease "
                             f"({values[k].item()!r} after {values[k - 1].item()!r})")
     return values
+
+
+#: The longest mean frame period a world camera has [s]: Pupil's run at 30-120 Hz, and one in
+#: milliseconds (33 for 30 Hz) is what a mean above 1 s most likely is.
+MAX_WORLD_FRAME_PERIOD_S = 1.0
+
+
+def world_timing_problems(world_t: np.ndarray, gaze_t: np.ndarray, world_path: Path | str,
+                          gaze_path: Path | str) -> list[str]:
+    """What is suspicious in a recording's clocks, as warnings (the data stays usable): world
+    timestamps far apart (in ms, not s), and gaze that never falls within the world video's
+    time span (another recording's, or another clock's) — each left as it is, the gaze would
+    silently meet no frame."""
+    problems = []
+    if world_t.size > 1:
+        period = float(np.mean(np.diff(world_t)))
+        if period > MAX_WORLD_FRAME_PERIOD_S:
+            problems.append(f"{world_path}: frames {period:.3g} s apart on average (a world "
+                            f"camera's are 1/30-1/120 s): are the timestamps in ms?")
+    if world_t.size and gaze_t.size:
+        first, last = float(world_t[0]), float(world_t[-1])
+        inside = (gaze_t >= first) & (gaze_t <= last)
+        if not np.any(inside):
+            problems.append(f"{gaze_path}: no gaze sample lies within the world video's time "
+                            f"span [{first:.6g}, {last:.6g}] s (the gaze spans "
+                            f"[{float(np.min(gaze_t)):.6g}, {float(np.max(gaze_t)):.6g}] s): "
+                            "another recording's, or another clock's?")
+    return problems
 
 
 @dataclasses.dataclass(frozen=True)

@@ -223,6 +223,32 @@ def test_a_video_shorter_than_its_timestamps_holds_its_last_frame(recording, tmp
     assert np.asarray(source.GetOutputPort("color_image").Eval(context).data).any()
 
 
+def test_clocks_that_cannot_match_are_warned_about(recording, tmp_path, caplog):
+    import logging
+
+    shutil.copy(recording / "world.mp4", tmp_path / "world.mp4")
+    shutil.copy(recording / "gaze_positions.csv", tmp_path / "gaze_positions.csv")
+    with caplog.at_level(logging.WARNING):
+        RecordedPupilGaze(recording, K)
+    assert caplog.text == ""                               # the good recording: no warning
+    # World timestamps in ms: frames 33 "s" apart, and no gaze (in s) within their span.
+    np.save(tmp_path / "world_timestamps.npy", _frame_times() * 1000.0)
+    with caplog.at_level(logging.WARNING):
+        RecordedPupilGaze(tmp_path, K)
+    assert (f"{tmp_path / 'world_timestamps.npy'}: frames 33.3 s apart on average (a world "
+            "camera's are 1/30-1/120 s): are the timestamps in ms?") in caplog.text
+    assert (f"{tmp_path / 'gaze_positions.csv'}: no gaze sample lies within the world video's "
+            "time span [8.12325e+06, ") in caplog.text
+    # Another recording's gaze: an hour later.
+    caplog.clear()
+    np.save(tmp_path / "world_timestamps.npy", _frame_times() + 3600.0)
+    with caplog.at_level(logging.WARNING):
+        RecordedPupilGaze(tmp_path, K)
+    assert "world_timestamps.npy: frames" not in caplog.text
+    assert "gaze_positions.csv: no gaze sample lies within the world video's time span" \
+        in caplog.text
+
+
 def test_bad_files_raise_the_readers_errors(recording, tmp_path):
     shutil.copy(recording / "world.mp4", tmp_path / "world.mp4")
     shutil.copy(recording / "world_timestamps.npy", tmp_path / "world_timestamps.npy")

@@ -25,6 +25,7 @@ from drake_sa.trackers.pupil import (
     DataFileError,
     read_gaze_positions,
     read_world_timestamps,
+    world_timing_problems,
     world_video_size,
 )
 
@@ -118,6 +119,9 @@ class RecordedPupilGaze(GazeSource):
         if timestamps.size == 0:
             raise DataFileError(timestamps_path, None, None, "expected at least one timestamp")
         gaze = read_gaze_positions(self._dir / GAZE_POSITIONS, min_confidence=0.0)
+        for problem in world_timing_problems(timestamps, gaze.timestamp, timestamps_path,
+                                             self._dir / GAZE_POSITIONS):
+            _log.warning(problem)
         if not self._video_path.is_file():
             raise DataFileError(self._video_path, None, None, "no such file")
         width, height = world_video_size(self._video_path)
