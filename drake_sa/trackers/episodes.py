@@ -36,6 +36,8 @@ and the column):
 - units ``normalized`` means a surface or image spanning [0, 1]: every object position and
   corner lies in [−1, 2] (NORMALIZED_RANGE), and so does at least half of the gaze (gaze may
   leave the surface, but pixels or cm declared ``normalized`` would put nearly all of it out).
+  Likewise positions in ``m`` lie in [−20, 20] (METRE_RANGE: cm or pixels declared ``m`` would
+  spread a table over tens of metres).
 - A header-only gaze.csv is a valid episode without gaze; ``drake-sa replay`` leaves such an
   episode out of the scores and counts it (``warnings.episodes_without_gaze``).
 
@@ -93,6 +95,13 @@ UNITS = ("px", "normalized", "m", "cm")
 DEFAULT_UNITS = "px"
 #: Where "normalized" positions may lie: the surface's [0, 1] with one unit of margin each side.
 NORMALIZED_RANGE = (-1.0, 2.0)
+#: Where positions in metres may lie: a room around the table (cm or pixels labelled m would put
+#: a table's objects tens or hundreds of metres apart).
+METRE_RANGE = (-20.0, 20.0)
+#: The plausible range of each unit's positions, and what a value outside it most likely is
+#: (px and cm are left unchecked: their ranges overlap each other's).
+UNIT_RANGES = {"normalized": (NORMALIZED_RANGE, "are these pixels or a length?"),
+               "m": (METRE_RANGE, "are these cm or pixels?")}
 #: episode.json's free-text keys, kept in Episode.metadata.
 METADATA_KEYS = ("source", "description", "licence", "participant", "recording")
 CORNER_COLUMNS = tuple(f"{a}{i}" for i in range(4) for a in "xy")
@@ -178,35 +187,39 @@ def _times(table: CsvTable | NumberTable, strict: bool = False) -> np.ndarray:
     return check_order(table, check_finite(table, table.floats("t"), "t"), "t", strict)
 
 
-def _in_normalized_range(values: np.ndarray) -> np.ndarray:
-    low, high = NORMALIZED_RANGE
+def _in_range(values: np.ndarray, units: str) -> np.ndarray:
+    (low, high), _ = UNIT_RANGES[units]
     return (values >= low) & (values <= high)
 
 
-def _check_normalized_positions(table: CsvTable, values: np.ndarray,
-                                columns: Sequence[str]) -> None:
-    """Every known value (N, C) of ``columns`` within NORMALIZED_RANGE."""
-    bad = np.argwhere(np.isfinite(values) & ~_in_normalized_range(values))
+def _outside(units: str) -> str:
+    """``outside [-1, 2], but the units are 'normalized' (episode.json): are these ...?``"""
+    (low, high), hint = UNIT_RANGES[units]
+    return f"outside [{low:g}, {high:g}]", f"but the units are {units!r} (episode.json): {hint}"
+
+
+def _check_unit_positions(table: CsvTable, values: np.ndarray, columns: Sequence[str],
+                          units: str) -> None:
+    """Every known value (N, C) of ``columns`` within the unit's range (UNIT_RANGES)."""
+    bad = np.argwhere(np.isfinite(values) & ~_in_range(values, units))
     if bad.size:
         k, j = (int(v) for v in bad[0])
+        where, hint = _outside(units)
         raise DataFileError(table.path, int(table.lines[k]), columns[j],
-                            f"{values[k, j]:g} is outside [{NORMALIZED_RANGE[0]:g}, "
-                            f"{NORMALIZED_RANGE[1]:g}], but the units are 'normalized' "
-                            "(episode.json): are these pixels or a length?")
+                            f"{values[k, j]:g} is {where}, {hint}")
 
 
-def _check_normalized_gaze(table: NumberTable, xy: np.ndarray) -> None:
-    """At least half of the gaze positions within NORMALIZED_RANGE (gaze may leave a surface)."""
+def _check_unit_gaze(table: NumberTable, xy: np.ndarray, units: str) -> None:
+    """At least half of the gaze positions within the unit's range (gaze may leave a surface)."""
     known = np.all(np.isfinite(xy), axis=1)
-    outside = known & ~np.all(_in_normalized_range(xy), axis=1)
+    outside = known & ~np.all(_in_range(xy, units), axis=1)
     if outside.sum() * 2 > known.sum():
         k = int(np.flatnonzero(outside)[0])
-        j = int(np.flatnonzero(~_in_normalized_range(xy[k]))[0])
+        j = int(np.flatnonzero(~_in_range(xy[k], units))[0])
+        where, hint = _outside(units)
         raise DataFileError(table.path, int(table.lines[k]), "xy"[j],
                             f"{int(outside.sum()):,} of {int(known.sum()):,} gaze positions lie "
-                            f"outside [{NORMALIZED_RANGE[0]:g}, {NORMALIZED_RANGE[1]:g}], the "
-                            f"first here ({xy[k, j]:g}), but the units are 'normalized' "
-                            "(episode.json): are these pixels or a length?")
+                            f"{where}, the first here ({xy[k, j]:g}), {hint}")
 
 
 #: Each episode file's documented columns (the module docstring): any other is unknown.
@@ -261,8 +274,8 @@ def _read_gaze(path: Path, units: str) -> tuple[np.ndarray, np.ndarray, np.ndarr
     if confidence is None:
         confidence = np.ones(len(table))
     check_confidence(table, confidence, allow_nan=True)
-    if units == "normalized":
-        _check_normalized_gaze(table, xy)
+    if units in UNIT_RANGES:
+        _check_unit_gaze(table, xy, units)
     return t, xy, confidence
 
 
@@ -310,10 +323,10 @@ def _read_objects(path: Path, units: str) -> tuple[tuple[str, ...], np.ndarray, 
                                        allow_nan=True) for c in "xy"]).reshape(len(table), 2)
     _check_both_or_neither(table, xy)
     corners = _read_corners(table, xy)
-    if units == "normalized":
-        _check_normalized_positions(table, xy, ("x", "y"))
+    if units in UNIT_RANGES:
+        _check_unit_positions(table, xy, ("x", "y"), units)
         if corners is not None:
-            _check_normalized_positions(table, corners.reshape(len(table), -1), CORNER_COLUMNS)
+            _check_unit_positions(table, corners.reshape(len(table), -1), CORNER_COLUMNS, units)
     objects = tuple(dict.fromkeys(names))
     lookup = {n: i for i, n in enumerate(objects)}
     index = np.array([lookup[n] for n in names], dtype=np.int64)

@@ -88,6 +88,12 @@ BAD = [
     ("objects.csv", "t,object,x,y\n0,cup,0.2,0.3\n0,can,640,360\n", {"units": "normalized"}, 3,
      "x", "640 is outside [-1, 2], but the units are 'normalized' (episode.json): are these "
      "pixels or a length?"),
+    # cm declared m: a table's objects 50 m apart
+    ("objects.csv", "t,object,x,y\n0,cup,0.2,0.3\n0,can,55,30\n", {"units": "m"}, 3, "x",
+     "55 is outside [-20, 20], but the units are 'm' (episode.json): are these cm or pixels?"),
+    ("gaze.csv", "t,x,y\n0,0.5,0.5\n1,64,36\n1.9,70,30\n", {"units": "m"}, 3, "x",
+     "2 of 3 gaze positions lie outside [-20, 20], the first here (64), but the units are 'm' "
+     "(episode.json): are these cm or pixels?"),
     # ... and the gaze (most of it: gaze may leave a surface now and then)
     ("gaze.csv", "t,x,y\n0,0.5,0.5\n1,640,360\n1.9,700,300\n", {"units": "normalized"}, 3, "x",
      "2 of 3 gaze positions lie outside [-1, 2], the first here (640), but the units are "
@@ -99,7 +105,7 @@ BAD = [
 def test_bad_data_names_file_line_and_column(tmp_path, name, text, meta, line, column, message):
     folder = episode(tmp_path / "ep", meta=meta)
     (folder / name).write_text(text)
-    if meta and meta.get("units") == "normalized" and name != "objects.csv":
+    if meta and meta.get("units") in ("normalized", "m") and name != "objects.csv":
         (folder / "objects.csv").write_text("t,object,x,y\n0,cup,0.5,0.5\n0,can,0.1,0.9\n")
     with pytest.raises(DataFileError) as info:
         read_episode(folder)
