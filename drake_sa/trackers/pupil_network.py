@@ -29,8 +29,9 @@ is dropped, counted and logged, the first of each kind as a warning):
   (10 s) of the running clock: no more than that before the last accepted sample, nor more
   than that plus the wall-clock time since it after it. CLOCK_RESYNC_SAMPLES (10) samples in a
   row that agree with one another on another clock (a restarted Capture) become the running
-  clock (counted in :attr:`~PupilGazeClient.clock_resets`); the others are
-  :attr:`~PupilGazeClient.bad_time_count`.
+  clock (counted in :attr:`~PupilGazeClient.clock_resets`) once the running one has been silent
+  for CLOCK_SILENCE_S (0.5 s), so a burst of bad timestamps inside a good stream never takes
+  it over; the others are :attr:`~PupilGazeClient.bad_time_count`.
 """
 
 from __future__ import annotations
@@ -65,8 +66,13 @@ MAX_PUPIL_TIME_S = 1e10
 #: beyond the wall-clock time since that one arrived (a recording streamed faster than real time
 #: still steps a few ms a sample).
 MAX_CLOCK_STEP_S = 10.0
-#: Samples in a row agreeing on a new clock that make it the running one.
+#: Samples in a row agreeing on a new clock that make it the running one...
 CLOCK_RESYNC_SAMPLES = 10
+#: ...once the running clock has been silent this long [s] (wall time since its last sample).
+#: A restarted Capture is silent for seconds, and a time sync moves every sample at once; a
+#: burst of bad timestamps inside a good stream is neither (30 of them, in range and agreeing,
+#: once made the client follow them after 10 and drop the good samples after). Our choice.
+CLOCK_SILENCE_S = 0.5
 #: A connection ZMQ cuts and does not retry within this time [s] was cut for a protocol error,
 #: here an oversize message (a tracker that went away is retried at once).
 CUT_GRACE_S = 0.1
@@ -96,8 +102,10 @@ class GazeClock:
     """
 
     def __init__(self, max_step_s: float = MAX_CLOCK_STEP_S,
-                 resync_samples: int = CLOCK_RESYNC_SAMPLES):
+                 resync_samples: int = CLOCK_RESYNC_SAMPLES,
+                 silence_s: float = CLOCK_SILENCE_S):
         self.max_step_s, self.resync_samples = float(max_step_s), int(resync_samples)
+        self.silence_s = float(silence_s)
         #: The last accepted timestamp (None before the first) and when it arrived.
         self.last: float | None = None
         self._last_wall = 0.0
@@ -118,7 +126,7 @@ class GazeClock:
             return None
         c = self._candidate
         count = c[2] + 1 if c is not None and self._follows(t, c[0], c[1], now) else 1
-        if count >= self.resync_samples:
+        if count >= self.resync_samples and now - self._last_wall >= self.silence_s:
             self.resets += 1
             self.last, self._last_wall, self._candidate = t, now, None
             return None

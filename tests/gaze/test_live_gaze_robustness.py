@@ -1,5 +1,6 @@
 """A live Pupil stream with bad messages: implausible timestamps and oversize messages are dropped,
-counted and logged, and never anchor or jump LiveGaze's clock; a blink passes as no gaze.
+counted and logged, and never anchor or jump LiveGaze's clock (nor, in a burst, take it over);
+a blink passes as no gaze.
 
 Every socket is on 127.0.0.1; every wait is bounded.
 """
@@ -8,6 +9,7 @@ from __future__ import annotations
 
 import logging
 import math
+import time
 
 import msgpack
 import numpy as np
@@ -16,6 +18,7 @@ import pytest
 from drake_sa.gaze.systems.live_gaze import LiveGaze
 from drake_sa.trackers.pupil_network import (
     CLOCK_RESYNC_SAMPLES,
+    CLOCK_SILENCE_S,
     MAX_CLOCK_STEP_S,
     MAX_MESSAGE_BYTES,
     GazeClock,
@@ -84,6 +87,23 @@ def test_another_clock_takes_over_after_agreeing_samples():
     assert clock.resets == 0 and clock.last == 7000.1
 
 
+def test_a_burst_of_agreeing_bad_timestamps_inside_a_good_stream_takes_nothing_over():
+    # 30 in range and agreeing with one another, while the running clock is not silent: they
+    # once became the clock after 10, and the good samples after them were dropped.
+    clock = GazeClock()
+    good = [5000.0 + k / 120 for k in range(40)]
+    burst = [9000.0 + k / 120 for k in range(30)]
+    stream = good[:20] + burst + good[20:]
+    verdicts = [clock.check(t, now=k / 120) for k, t in enumerate(stream)]
+    assert [v is None for v in verdicts] == [True] * 20 + [False] * 30 + [True] * 20
+    assert clock.resets == 0 and clock.last == good[-1]
+    # The same samples after CLOCK_SILENCE_S of silence are a restarted Capture's: taken over.
+    clock = GazeClock()
+    clock.check(good[0], now=0.0)
+    verdicts = [clock.check(t, now=CLOCK_SILENCE_S + k / 120) for k, t in enumerate(burst)]
+    assert verdicts.index(None) == CLOCK_RESYNC_SAMPLES - 1 and clock.resets == 1
+
+
 def test_a_blink_decodes_as_no_gaze_only_with_confidence_zero():
     blink = encode_gaze(GazeSample(12.0, math.nan, math.nan, 0.0))
     sample = decode_gaze(blink)
@@ -112,10 +132,20 @@ def test_implausible_timestamps_are_dropped_counted_and_logged_once(capture, cli
     assert len(logged) == 1 and "timestamp 1e+18 is not a Pupil time" in logged[0]
 
 
+def test_a_burst_of_bad_timestamps_inside_a_good_stream_loses_no_good_sample(capture, client):
+    good, burst = samples(5000.0, 40), samples(9000.0, 30)
+    subscribe(client, capture)
+    capture.publish(good[:20] + burst + good[20:])
+    got = receive(client, len(good)) + drain(client)
+    assert got == good
+    assert client.bad_time_count == 30 and client.clock_resets == 0
+
+
 def test_a_restarted_capture_s_clock_is_followed_in_one_clock_batches(capture, client, caplog):
     subscribe(client, capture)
     capture.publish(samples(7000.0, 3))
     assert receive(client, 3) == samples(7000.0, 3)
+    time.sleep(CLOCK_SILENCE_S)                                # a restart takes seconds
     with caplog.at_level(logging.WARNING, logger="drake_sa.trackers.pupil_network"):
         capture.publish(samples(2.0, CLOCK_RESYNC_SAMPLES + 5))
         got = receive(client, 6) + drain(client)
@@ -175,6 +205,7 @@ def test_live_gaze_is_never_anchored_or_jumped_by_a_bad_timestamp(capture, clien
                                rtol=0, atol=1e-9)
     assert sim.port("dropped_count")[0] == 4
     # Capture restarts with its clock at 3 s: LiveGaze anchors again instead of going to -6997 s
+    sim.until(lambda: False, timeout_s=CLOCK_SILENCE_S)         # a restart takes seconds
     capture.publish(samples(3.0, CLOCK_RESYNC_SAMPLES + 2))
     assert sim.until(lambda: client.clock_resets == 1 and sim.port("received_count")[0] >= 4)
     t = sim.port("gaze_point")[3]

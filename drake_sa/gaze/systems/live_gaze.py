@@ -35,8 +35,9 @@ class LiveGaze(GazeSource):
 
     Time: the first sample received fixes the offset between Pupil's clock and the
     simulation's, t = pupil_t − pupil_t0 + sim_t0
-    (:func:`~drake_sa.trackers.pupil_network.pupil_to_sim_time`), with pupil_t0 that sample's timestamp
-    and sim_t0 the time of the update that received it. The client only passes plausible
+    (:func:`~drake_sa.trackers.pupil_network.pupil_to_sim_time`), with pupil_t0 the newest
+    timestamp of the update that received it and sim_t0 that update's time (no sample is ever
+    placed in the simulation's future). The client only passes plausible
     timestamps (:class:`~drake_sa.trackers.pupil_network.GazeClock`: no 1e18, 2^64 − 1 or −5 can
     anchor the clock or jump it). The anchor (pupil_t0, sim_t0) is discrete state; a
     reconnection keeps it; when the client reports that another tracker clock took over
@@ -84,7 +85,9 @@ class LiveGaze(GazeSource):
             newest: GazeSample = max(reversed(samples), key=lambda s: s.timestamp)
             pupil_t0, sim_t0, resets = context.get_discrete_state(self._anchor).value()
             if math.isnan(pupil_t0) or resets != self._client.clock_resets:
-                pupil_t0, sim_t0 = samples[0].timestamp, context.get_time()
+                # The newest at this update's time: anchoring the first of a batch would put
+                # the newer ones after it in the simulation's future.
+                pupil_t0, sim_t0 = newest.timestamp, context.get_time()
                 state.set_value(self._anchor, [pupil_t0, sim_t0, self._client.clock_resets])
             x, y = normalized_to_pixels(np.array([newest.norm_x, newest.norm_y]), self._width,
                                         self._height)
