@@ -16,11 +16,13 @@ here.
 What the client accepts (a live stream must not stop on one bad message: every message refused
 is dropped, counted and logged, the first of each kind as a warning):
 
-- a message of at most MAX_MESSAGE_BYTES (1 MiB; a gaze datum is a few kB): ZMQ refuses a
-  bigger one as soon as its header arrives (ZMQ_MAXMSGSIZE), so none fills memory or holds up
-  the stream; it cuts that connection, which the client sees on its socket monitor and
-  replaces at once with a new handshake (one reconnection per oversize message, counted in
-  :attr:`PupilGazeClient.oversize_count`);
+- a message of at most MAX_MESSAGE_BYTES (1 MiB; a gaze datum is a few kB): a bigger one is
+  dropped as it is read, and the samples beside it are kept (counted in
+  :attr:`PupilGazeClient.oversize_count`). Beyond MAX_WIRE_MESSAGE_BYTES (16 MiB), ZMQ refuses
+  it as soon as its header arrives (ZMQ_MAXMSGSIZE), so none fills memory; that cuts the
+  connection, which the client sees on its socket monitor and replaces at once with a new
+  handshake (one reconnection per such message, counted the same way; the samples in flight
+  then are lost);
 - a gaze datum (:func:`decode_gaze`): two frames, a msgpack map with a finite ``timestamp``,
   ``confidence`` in [0, 1] and ``norm_pos`` of two numbers (NaN only with confidence 0: a
   blink, as Pupil sends them); else :attr:`~PupilGazeClient.garbage_count`;
@@ -60,6 +62,10 @@ DEFAULT_GAZE_TOPIC = "gaze.3d.01."
 #: The largest message the client accepts [bytes]: Capture's gaze datum, with the one or two
 #: pupil data it came from and their 3d eye models, is a few kB.
 MAX_MESSAGE_BYTES = 1 << 20
+#: The largest message ZMQ reads at all [bytes], a memory bound: a bigger one cuts the
+#: connection (and the samples in flight with it). Between the two the client drops the message
+#: itself and keeps the stream (at 1 MiB ZMQ cut it, losing the good samples sent beside it).
+MAX_WIRE_MESSAGE_BYTES = 16 << 20
 #: The largest plausible Pupil time [s]: 317 years (Unix time is 1.7e9 s in 2024).
 MAX_PUPIL_TIME_S = 1e10
 #: How far a timestamp may step from the last accepted one [s]: back (out of order), or ahead
@@ -363,7 +369,7 @@ class PupilGazeClient:
         sub = self._context.socket(zmq.SUB)
         sub.setsockopt(zmq.LINGER, 0)
         sub.setsockopt(zmq.RCVHWM, self._rcvhwm)
-        sub.setsockopt(zmq.MAXMSGSIZE, MAX_MESSAGE_BYTES)
+        sub.setsockopt(zmq.MAXMSGSIZE, MAX_WIRE_MESSAGE_BYTES)
         # Who cut the connection: ZMQ retries one the tracker dropped, not one it cut itself
         self._monitor = sub.get_monitor_socket(zmq.EVENT_DISCONNECTED
                                                | zmq.EVENT_CONNECT_RETRIED | zmq.EVENT_CONNECTED)
@@ -403,7 +409,7 @@ class PupilGazeClient:
         if self._cut_since is None or (now - self._cut_since < CUT_GRACE_S and not stalled):
             return False
         self._close_sub()
-        self._drop("oversize", f"a message over {MAX_MESSAGE_BYTES} bytes (ZMQ cut the "
+        self._drop("oversize", f"a message over {MAX_WIRE_MESSAGE_BYTES} bytes (ZMQ cut the "
                    "connection; subscribing again)")
         return True
 
@@ -416,6 +422,11 @@ class PupilGazeClient:
             except zmq.Again:
                 break
             got_any = True
+            size = sum(len(frame) for frame in frames)
+            if size > MAX_MESSAGE_BYTES:
+                self._drop("oversize", f"a message of {size} bytes (over {MAX_MESSAGE_BYTES}; "
+                           "a gaze datum is a few kB)")
+                continue
             try:
                 sample = decode_gaze(frames)
             except BadGazeMessage as error:

@@ -21,6 +21,7 @@ from drake_sa.trackers.pupil_network import (
     CLOCK_SILENCE_S,
     MAX_CLOCK_STEP_S,
     MAX_MESSAGE_BYTES,
+    MAX_WIRE_MESSAGE_BYTES,
     GazeClock,
     GazeSample,
     PupilGazeClient,
@@ -155,11 +156,11 @@ def test_a_restarted_capture_s_clock_is_followed_in_one_clock_batches(capture, c
     assert "the tracker's clock jumped to 2.075000" in caplog.text
 
 
-def test_an_oversize_message_is_dropped_and_counted_with_one_reconnection(capture, client,
-                                                                          caplog):
-    """A 120 Hz stream with a 4 MiB message in it: ZMQ refuses it at its header, the client
-    subscribes again at once, and only the samples of that moment are lost (one short block)."""
-    before, after = samples(100.0, 60), samples(100.5, 240)
+def test_an_oversize_message_is_dropped_and_counted_and_the_samples_beside_it_kept(capture,
+                                                                                client, caplog):
+    """A 120 Hz stream with a 4 MiB message in it: dropped as it is read, no sample lost (ZMQ
+    used to cut the connection at 1 MiB, losing the samples sent beside it)."""
+    before, after = samples(100.0, 60), samples(100.5, 60)
     subscribe(client, capture)
     got: list[GazeSample] = []
 
@@ -170,6 +171,32 @@ def test_an_oversize_message_is_dropped_and_counted_with_one_reconnection(captur
         capture.publish(before)
         assert wait_for(lambda: len(got) >= 60, 3.0, step=pump)
         capture.publish_raw([b"gaze.3d.0.", b"\x00" * (4 * MAX_MESSAGE_BYTES)])
+        capture.publish(after)
+        assert wait_for(lambda: len(got) >= 120, 5.0, step=pump)
+        got += drain(client)
+    assert got == before + after
+    assert client.oversize_count == 1 and client.dropped_count == 1
+    assert client.connection_count == 1 and not client.in_outage
+    messages = [r.getMessage() for r in caplog.records]
+    assert sum(f"a message of {4 * MAX_MESSAGE_BYTES + 10} bytes (over {MAX_MESSAGE_BYTES}" in m
+               for m in messages) == 1
+
+
+def test_a_message_over_the_wire_bound_costs_one_reconnection(capture, client, caplog):
+    """Beyond MAX_WIRE_MESSAGE_BYTES ZMQ refuses a message at its header (no memory filled):
+    the connection is cut, the client subscribes again at once, and only the samples of that
+    moment are lost (one short block)."""
+    before, after = samples(100.0, 60), samples(100.5, 240)
+    subscribe(client, capture)
+    got: list[GazeSample] = []
+
+    def pump() -> None:
+        got.extend(client.poll(wait_s=0.005))
+
+    with caplog.at_level(logging.WARNING, logger="drake_sa.trackers.pupil_network"):
+        capture.publish(before)
+        assert wait_for(lambda: len(got) >= 60, 3.0, step=pump)
+        capture.publish_raw([b"gaze.3d.0.", b"\x00" * (2 * MAX_WIRE_MESSAGE_BYTES)])
         duration = capture.stream(after, speed=1.0)
         wait_for(lambda: capture.pending() == 0, duration + 2.0, step=pump)
         got += drain(client)
@@ -181,10 +208,8 @@ def test_an_oversize_message_is_dropped_and_counted_with_one_reconnection(captur
     assert client.oversize_count == 1 and client.dropped_count == 1
     assert client.connection_count == 2 and not client.in_outage
     messages = [r.getMessage() for r in caplog.records]
-    assert sum(f"over {MAX_MESSAGE_BYTES} bytes" in m for m in messages) == 1
+    assert sum(f"over {MAX_WIRE_MESSAGE_BYTES} bytes" in m for m in messages) == 1
     assert not any("no gaze for" in m for m in messages)       # not taken for an outage
-    print(f"\noversize message: {len(lost)} of {len(after)} samples lost around the "
-          "reconnection")
 
 
 # -- LiveGaze ----------------------------------------------------------------------------------
