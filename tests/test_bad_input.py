@@ -402,3 +402,19 @@ def test_a_bad_scenario_through_the_real_command(description: str, tmp_path: Pat
     error = assert_one_error_line(result.returncode, result.stderr, result.stdout, elapsed,
                                   tmp_path)
     assert error.startswith(yaml_prefix(case, path, line) + case.expected), error
+
+
+@pytest.mark.parametrize("argv", [
+    ("simulate", "--out", "runs/a\0b"), ("simulate", "--scenario", "a\0.yaml"),
+    ("study", "--user-from", "b\0.yaml"), ("replay", "ep\0isode"),
+], ids=["simulate --out", "simulate --scenario", "study --user-from", "replay EPISODE"])
+def test_a_path_with_a_nul_is_one_error_line(argv, capsys):
+    # No shell can pass a NUL, but a script calling main() can, and the OS calls then raised
+    # ValueError ("embedded null byte") with a traceback. In process: argparse exits with 2.
+    with pytest.raises(SystemExit) as info:
+        main(list(argv))
+    captured = capsys.readouterr()
+    assert info.value.code == 2 and captured.out == ""
+    lines = captured.err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("drake-sa: error: argument "), captured.err
+    assert "a path cannot hold a NUL character" in lines[0]
