@@ -103,13 +103,16 @@ def _posed(shape: _Shape, X_WB: np.ndarray) -> ObjectGeometry:
                           X_WG.rotation().matrix().copy())
 
 
+def _weld(scenario: Scenario, model: str):
+    """The directive that welds ``model`` to something, if any."""
+    return next((d.add_weld for d in scenario.directives
+                 if d.add_weld and d.add_weld.child.split("::")[0] == model), None)
+
+
 def _welded(scenario: Scenario, model: str) -> np.ndarray | None:
-    """The world pose of ``model``'s weld to the world (None: not welded to the world there)."""
-    for directive in scenario.directives:
-        weld = directive.add_weld
-        if weld and weld.child.split("::")[0] == model:
-            return _world_pose(weld.X_PC) if weld.parent == "world" else None
-    return None
+    """The world pose of ``model``'s weld to the world (None: not welded to the world)."""
+    weld = _weld(scenario, model)
+    return _world_pose(weld.X_PC) if weld is not None and weld.parent == "world" else None
 
 
 def _extent(geometry: ObjectGeometry) -> tuple[float, float]:
@@ -170,8 +173,8 @@ def _goal_objects(scenario: Scenario) -> list[tuple[str, str, ObjectGeometry]]:
     placed = []
     for i, directive in enumerate(scenario.directives):
         add = directive.add_model
-        if not add or add.name not in goals or _welded(scenario, add.name) is not None:
-            continue
+        if not add or add.name not in goals or _weld(scenario, add.name) is not None:
+            continue  # a welded goal object stands where its weld says: not placed here
         shape = _model_shape(add.file, None, MAIN_GEOMETRY)
         if shape is None:
             continue
