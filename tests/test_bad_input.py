@@ -77,6 +77,8 @@ class Yaml:
     expected: str
     at: str = ""
     encoding: str = "utf-8"
+    #: More command-line arguments (a flag that overrides the key).
+    args: tuple[str, ...] = ()
 
     def write(self, tmp: Path) -> tuple[Path, int]:
         assert DEFAULT_TEXT.count(self.old) == 1, self.old
@@ -87,6 +89,11 @@ class Yaml:
         path = tmp / "scenario.yaml"
         path.write_bytes(text.encode(self.encoding))
         return path, lines[0]
+
+
+#: The cup's place in the default scenario, and its key.
+CUP = "body: {translation: [0.57, -0.10, 0.0]}"
+CUP_KEY = "directives[7].add_model.default_free_body_pose.body"
 
 
 def before_duration(line: str) -> tuple[str, str]:
@@ -116,7 +123,10 @@ CLI_CASES = [
     Cli("an unknown sweep field", ("study", "--sweep", "nope=1"),
         "argument --sweep: unknown sweep field 'nope'"),
     Cli("a not-a-number real-time rate", ("simulate", "--realtime", "nan"),
-        "argument --realtime: must be in [0, 100]"),
+        "argument --realtime: must be 0 (as fast as possible) or in [0.1, 100]"),
+    Cli("a real-time rate of 1e-9 (a trial of 30 years)", ("simulate", "--realtime", "1e-9"),
+        "argument --realtime: must be 0 (as fast as possible) or in [0.1, 100] (0.1 is ten "
+        "times slower than real time), got 1e-09"),
     Cli("a negative bench time", ("bench", "--sim-time", "-1"),
         "argument --sim-time: must be in (0, 3600] s"),
     # Replay's numbers, refused by the parser before any episode is read.
@@ -145,6 +155,21 @@ CLI_CASES = [
         "--out /dev/null: is a device"),
     Cli("study --out unwritable", ("study", "--out", UNWRITABLE), f"--out {UNWRITABLE}: /proc is "
         "not writable"),
+    # An empty path was the current folder: the study's files landed there.
+    Cli("simulate --out ''", ("simulate", "--out", ""),
+        "argument --out: must not be empty, got '' (give '.' for the current folder)"),
+    Cli("study --out ''", ("study", "--out", ""), "argument --out: must not be empty"),
+    Cli("simulate --episode-out ' '", ("simulate", "--condition", "shared_gaze", "--episode-out",
+                                       " "), "argument --episode-out: must not be empty"),
+    Cli("bench --json ''", ("bench", "--json", ""), "argument --json: must not be empty"),
+    # --resume only continues a study: elsewhere it silently started a fresh one.
+    Cli("--resume on a missing folder", ("study", "--resume", "--out", "{tmp}/missing"),
+        "--resume --out {tmp}/missing: no such folder (run without --resume to start the study "
+        "there)"),
+    Cli("--resume on an empty folder", ("study", "--resume", "--out", "{dir}"),
+        "--resume --out {dir}: an empty folder (no trials.jsonl; run without --resume"),
+    Cli("--resume on a folder that is not a study's", ("study", "--resume", "--out", "{tmp}"),
+        "--resume --out {tmp}: not a study's folder (no trials.jsonl;"),
     Cli("bench --json at a folder", ("bench", "--json", "{dir}"), "--json {dir}: is a folder"),
     Cli("bench --json under a file", ("bench", "--json", "{file}/x.json"),
         "--json {file}/x.json: {file} is a file"),
@@ -238,10 +263,74 @@ YAML_CASES = [
          "must be in [0.0001, 0.01] s (a discrete plant; 0 would be a continuous one"),
     Yaml("1 µs fixations", *before_duration("gaze: {user: {fixation_mean_s: 1.0e-6}}"),
          "gaze.user.fixation_mean_s", "must be in [0.05, 10] s"),
+    # Hangs and tracebacks before: the readers' own bounds.
+    Yaml("an alias bomb (9^9 values)", *before_duration(
+        "bomb: [&a [x, x, x, x, x, x, x, x, x], "
+        + ", ".join(f"&{b} [{', '.join([f'*{a}'] * 9)}]" for a, b in zip("abcdefgh", "bcdefghi"))
+        + "]"), "", "more than 100,000 values once its aliases are expanded"),
+    Yaml("an alias inside its own anchor", *before_duration("loop: &a [*a]"), "",
+         "nested more than 64 levels deep once its aliases are expanded"),
+    Yaml("1,000 levels of nesting", *before_duration("gaze: " + "[" * 1000 + "]" * 1000), "",
+         "nested more than 64 levels deep"),
+    # A file's bad value is an error even when a flag overrides it (the next run would use it).
+    Yaml("a negative duration under --duration", "duration: 30.0", "duration: -5", "duration",
+         "must be in (0, 3600] s (a trial's time limit; an hour at most), got -5.0",
+         args=("--duration", "0.5")),
+    Yaml("a duration of 1e300 under --duration", "duration: 30.0", "duration: 1e300",
+         "duration", "must be in (0, 3600] s", args=("--duration", "0.5")),
+    Yaml("a NaN duration under --duration (not blamed on the flag)", "duration: 30.0",
+         "duration: .nan", "duration", "must be in (0, 3600] s", args=("--duration", "0.5")),
+    # Found by tests/test_fuzz.py: PyYAML's reader error was a traceback, a scalar translation
+    # pybind's four-line message.
+    Yaml("a control character", "seed: 0", "seed: 0\x1f", "",
+         "YAML syntax error: the character U+001F is not allowed in YAML"),
+    Yaml("a translation that is one number", "translation: [0.55, 0.0, 0.0]",
+         "translation: 0x10", "directives[3].add_weld.X_PC.translation",
+         "expected a list of numbers"),
+    # Drake's vectors and angles: pybind's message had no key or line; 1e300° was accepted.
+    Yaml("a translation of two numbers", "translation: [0.55, 0.0, 0.0]",
+         "translation: [0.55, 0.0]", "directives[3].add_weld.X_PC.translation",
+         "needs 3 numbers, got 2"),
+    Yaml("a rotation of 1e300 degrees", "deg: [0.0, 0.0, 20.0]", "deg: [0.0, 0.0, 1e300]",
+         "directives[5].add_model.default_free_body_pose.body.rotation.deg[2]",
+         "must be in [-360, 360] deg (a full turn either way), got 1e+300"),
+    # Each gain list blamed for its own length (three kp gains were blamed on robot.kd).
+    Yaml("three kp gains", *before_duration("robot: {kp: [400, 800, 400]}"), "robot.kp",
+         "needs one gain per actuator of 'jaco' (10), got 3"),
+    Yaml("three kd gains", *before_duration("robot: {kd: [40, 80, 40]}"), "robot.kd",
+         "needs one gain per actuator of 'jaco' (10), got 3"),
+    # Where the objects stand (accepted before: Drake pushed them out, dropped them or flew them
+    # apart, and the trial went on).
+    *[Yaml(description, CUP, CUP.replace("[0.57, -0.10, 0.0]", place), CUP_KEY, expected,
+           at="[" + place.strip("[]") + "]")
+      for description, place, expected in (
+          ("an object under the table top", "[0.57, -0.10, -0.2]",
+           "'cup' is under the table top: its bottom is at z = -0.2 m, the top at 0 m"),
+          ("an object off the table", "[0.57, -0.90, 0.0]",
+           "'cup' at (0.57, -0.9) m is not on the table top (its footprint must lie within "
+           "x in [0.15, 0.95] m, y in [-0.6, 0.6] m)"),
+          ("an object over the table's edge", "[0.93, -0.10, 0.0]",
+           "'cup' at (0.93, -0.1) m is not on the table top"),
+          ("an object behind the robot's base", "[-0.30, -0.10, 0.0]",
+           "'cup' at (-0.3, -0.1) m is not on the table top"),
+          ("an object inside the robot's base", "[0.0, 0.01, 0.0]",
+           "'cup' at (0, 0.01) m is inside the robot's base (at (0, 0) m, j2s7s300_link_base)"),
+          ("two objects at one point", "[0.580, 0.220, 0.0]",
+           "'cup' at (0.58, 0.22) m overlaps 'jar' at (0.58, 0.22) m"),
+          ("two objects overlapping by a centimetre", "[0.58, 0.15, 0.0]",
+           "'cup' at (0.58, 0.15) m overlaps 'jar' at (0.58, 0.22) m"),
+      )],
+    Yaml("a random layout's region off the table",
+         "randomize: false\n  region_min: [0.54, -0.32]\n  region_max: [0.82, 0.32]",
+         "randomize: true\n  region_min: [0.54, -0.32]\n  region_max: [0.82, 0.90]",
+         "layout.region_max",
+         "[0.82, 0.9] is not on the table top (x in [0.15, 0.95] m, y in [-0.6, 0.6] m)",
+         at="region_max: [0.82, 0.90]"),
 ]
 
 #: The scenario cases that also go through a subprocess: one of each failure stage.
 YAML_SUBPROCESS = ("a huge gaze sigma", "a duplicated key", "a file that is not UTF-8",
+                   "an alias bomb (9^9 values)", "1,000 levels of nesting",
                    "a joint position of 100 rad")
 
 
@@ -297,7 +386,7 @@ def test_a_bad_scenario(case: Yaml, tmp_path: Path, capsys):
     capsys.readouterr()
     start = time.perf_counter()
     code = main(["simulate", "--scenario", str(path), "--no-meshcat", "--out",
-                 str(tmp_path / "out")])
+                 str(tmp_path / "out"), *case.args])
     elapsed = time.perf_counter() - start
     captured = capsys.readouterr()
     error = assert_one_error_line(code, captured.err, captured.out, elapsed, tmp_path)
@@ -313,3 +402,19 @@ def test_a_bad_scenario_through_the_real_command(description: str, tmp_path: Pat
     error = assert_one_error_line(result.returncode, result.stderr, result.stdout, elapsed,
                                   tmp_path)
     assert error.startswith(yaml_prefix(case, path, line) + case.expected), error
+
+
+@pytest.mark.parametrize("argv", [
+    ("simulate", "--out", "runs/a\0b"), ("simulate", "--scenario", "a\0.yaml"),
+    ("study", "--user-from", "b\0.yaml"), ("replay", "ep\0isode"),
+], ids=["simulate --out", "simulate --scenario", "study --user-from", "replay EPISODE"])
+def test_a_path_with_a_nul_is_one_error_line(argv, capsys):
+    # No shell can pass a NUL, but a script calling main() can, and the OS calls then raised
+    # ValueError ("embedded null byte") with a traceback. In process: argparse exits with 2.
+    with pytest.raises(SystemExit) as info:
+        main(list(argv))
+    captured = capsys.readouterr()
+    assert info.value.code == 2 and captured.out == ""
+    lines = captured.err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("drake-sa: error: argument "), captured.err
+    assert "a path cannot hold a NUL character" in lines[0]

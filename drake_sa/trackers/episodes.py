@@ -4,7 +4,7 @@ An episode is a folder::
 
     EPISODE/
       gaze.csv      t, x, y[, confidence]      t in s; confidence default 1;
-                                               empty x, y or confidence: no gaze (a blink)
+                                               empty x and y, or confidence: no gaze (a blink)
       objects.csv   t, object, x, y[, x0, y0, x1, y1, x2, y2, x3, y3]
                                                an object's position holds until its next row;
                                                empty x and y: unknown (e.g. out of view, or in the
@@ -28,11 +28,16 @@ and the column):
   events, may share one; of two rows of one object at one t, the later holds).
 - ±inf is an error in every number column (x, y, x0..y3, confidence).
 - confidence lies in [0, 1] (or is empty).
-- x and y of an object row are both numbers or both empty (gaze: either empty is no gaze).
+- x and y of a row (gaze or object) are both numbers or both empty.
+- A column that is not listed above is ignored with a warning, except one that looks like a
+  listed one the file lacks (``confidense``, ``Confidence``): that is an error, since its data
+  would be dropped silently.
 - candidates: each a known object, none listed twice, the goal among them.
 - units ``normalized`` means a surface or image spanning [0, 1]: every object position and
   corner lies in [−1, 2] (NORMALIZED_RANGE), and so does at least half of the gaze (gaze may
   leave the surface, but pixels or cm declared ``normalized`` would put nearly all of it out).
+  Likewise positions in ``m`` lie in [−20, 20] (METRE_RANGE: cm or pixels declared ``m`` would
+  spread a table over tens of metres).
 - A header-only gaze.csv is a valid episode without gaze; ``drake-sa replay`` leaves such an
   episode out of the scores and counts it (``warnings.episodes_without_gaze``).
 
@@ -45,7 +50,7 @@ episode.json's keys (each optional):
                  participant-disjoint cross-validation (``drake-sa replay --cv participants``)
 
 A known key with a value of the wrong type is an error; an unknown key is a warning (and is
-dropped). Any other column in a CSV file is ignored. Any source whose gaze and objects share a 2D
+dropped). Any source whose gaze and objects share a 2D
 frame fits: a world camera image (px), a tracked surface (normalised or scaled), a screen, a table
 top in cm (:mod:`drake_sa.trackers.gaipat`). A malformed file raises
 :class:`drake_sa.trackers.pupil.DataFileError` naming the file, line and column.
@@ -56,6 +61,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import difflib
 import json
 import logging
 from collections.abc import Mapping, Sequence
@@ -63,7 +69,13 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_sa.trackers.csv_table import CsvTable, NumberTable, read_csv_table, read_number_table
+from drake_sa.trackers.csv_table import (
+    ENCODING,
+    CsvTable,
+    NumberTable,
+    read_csv_table,
+    read_number_table,
+)
 from drake_sa.trackers.pupil import (
     DataFileError,
     GazePositions,
@@ -74,6 +86,7 @@ from drake_sa.trackers.pupil import (
     check_order,
     load_json,
     marker_tracks,
+    world_timing_problems,
 )
 
 _log = logging.getLogger(__name__)
@@ -82,6 +95,13 @@ UNITS = ("px", "normalized", "m", "cm")
 DEFAULT_UNITS = "px"
 #: Where "normalized" positions may lie: the surface's [0, 1] with one unit of margin each side.
 NORMALIZED_RANGE = (-1.0, 2.0)
+#: Where positions in metres may lie: a room around the table (cm or pixels labelled m would put
+#: a table's objects tens or hundreds of metres apart).
+METRE_RANGE = (-20.0, 20.0)
+#: The plausible range of each unit's positions, and what a value outside it most likely is
+#: (px and cm are left unchecked: their ranges overlap each other's).
+UNIT_RANGES = {"normalized": (NORMALIZED_RANGE, "are these pixels or a length?"),
+               "m": (METRE_RANGE, "are these cm or pixels?")}
 #: episode.json's free-text keys, kept in Episode.metadata.
 METADATA_KEYS = ("source", "description", "licence", "participant", "recording")
 CORNER_COLUMNS = tuple(f"{a}{i}" for i in range(4) for a in "xy")
@@ -167,48 +187,95 @@ def _times(table: CsvTable | NumberTable, strict: bool = False) -> np.ndarray:
     return check_order(table, check_finite(table, table.floats("t"), "t"), "t", strict)
 
 
-def _in_normalized_range(values: np.ndarray) -> np.ndarray:
-    low, high = NORMALIZED_RANGE
+def _in_range(values: np.ndarray, units: str) -> np.ndarray:
+    (low, high), _ = UNIT_RANGES[units]
     return (values >= low) & (values <= high)
 
 
-def _check_normalized_positions(table: CsvTable, values: np.ndarray,
-                                columns: Sequence[str]) -> None:
-    """Every known value (N, C) of ``columns`` within NORMALIZED_RANGE."""
-    bad = np.argwhere(np.isfinite(values) & ~_in_normalized_range(values))
+def _outside(units: str) -> str:
+    """``outside [-1, 2], but the units are 'normalized' (episode.json): are these ...?``"""
+    (low, high), hint = UNIT_RANGES[units]
+    return f"outside [{low:g}, {high:g}]", f"but the units are {units!r} (episode.json): {hint}"
+
+
+def _check_unit_positions(table: CsvTable, values: np.ndarray, columns: Sequence[str],
+                          units: str) -> None:
+    """Every known value (N, C) of ``columns`` within the unit's range (UNIT_RANGES)."""
+    bad = np.argwhere(np.isfinite(values) & ~_in_range(values, units))
     if bad.size:
         k, j = (int(v) for v in bad[0])
+        where, hint = _outside(units)
         raise DataFileError(table.path, int(table.lines[k]), columns[j],
-                            f"{values[k, j]:g} is outside [{NORMALIZED_RANGE[0]:g}, "
-                            f"{NORMALIZED_RANGE[1]:g}], but the units are 'normalized' "
-                            "(episode.json): are these pixels or a length?")
+                            f"{values[k, j]:g} is {where}, {hint}")
 
 
-def _check_normalized_gaze(table: NumberTable, xy: np.ndarray) -> None:
-    """At least half of the gaze positions within NORMALIZED_RANGE (gaze may leave a surface)."""
+def _check_unit_gaze(table: NumberTable, xy: np.ndarray, units: str) -> None:
+    """At least half of the gaze positions within the unit's range (gaze may leave a surface)."""
     known = np.all(np.isfinite(xy), axis=1)
-    outside = known & ~np.all(_in_normalized_range(xy), axis=1)
+    outside = known & ~np.all(_in_range(xy, units), axis=1)
     if outside.sum() * 2 > known.sum():
         k = int(np.flatnonzero(outside)[0])
-        j = int(np.flatnonzero(~_in_normalized_range(xy[k]))[0])
+        j = int(np.flatnonzero(~_in_range(xy[k], units))[0])
+        where, hint = _outside(units)
         raise DataFileError(table.path, int(table.lines[k]), "xy"[j],
                             f"{int(outside.sum()):,} of {int(known.sum()):,} gaze positions lie "
-                            f"outside [{NORMALIZED_RANGE[0]:g}, {NORMALIZED_RANGE[1]:g}], the "
-                            f"first here ({xy[k, j]:g}), but the units are 'normalized' "
-                            "(episode.json): are these pixels or a length?")
+                            f"{where}, the first here ({xy[k, j]:g}), {hint}")
+
+
+#: Each episode file's documented columns (the module docstring): any other is unknown.
+GAZE_COLUMNS = ("t", "x", "y", "confidence")
+OBJECT_COLUMNS = ("t", "object", "x", "y") + CORNER_COLUMNS
+EVENT_COLUMNS = ("t", "object", "candidates")
+
+
+def check_header(path: Path, header: Sequence[str], documented: Sequence[str]) -> None:
+    """A column that is not documented is an error if it looks like a documented one the header
+    lacks (a misspelling, another case, stray spaces: its data would be dropped silently, e.g.
+    every gaze sample then counting as confidence 1), else a warning naming it (it is ignored)."""
+    missing = [c for c in documented if c not in header]
+    unknown = [c for c in header if c not in documented]
+    for column in unknown:
+        spelt = column.strip().lower()
+        meant = next((c for c in missing if c == spelt), None) or next(
+            iter(difflib.get_close_matches(spelt, missing, n=1, cutoff=0.75)), None)
+        if meant is not None:
+            raise DataFileError(path, 1, column, f"unknown column; did you mean {meant!r}? "
+                                f"(the columns are {', '.join(documented)})")
+    if unknown:
+        _log.warning("%s:1: column(s) %s are not %s's and are ignored (its columns: %s)", path,
+                     ", ".join(repr(c) for c in unknown), path.name, ", ".join(documented))
+
+
+def _raw_header(path: Path) -> tuple[str, ...]:
+    """The header row as written (csv_table strips the spaces around each name)."""
+    with path.open(newline="", encoding=ENCODING, errors="replace") as handle:
+        return tuple(next(csv.reader(handle), []))
+
+
+def _checked_header(path: Path, header: Sequence[str], documented: Sequence[str]) -> None:
+    """check_header on the header as written: 'confidence ' is a column the reader would take
+    as 'confidence', so a stray space is a warning naming it, not an error."""
+    check_header(path, header, documented)
+    spaced = [c for c in _raw_header(path) if c != c.strip() and c.strip() in documented]
+    if spaced:
+        _log.warning("%s:1: column name(s) %s have spaces around them; read as %s", path,
+                     ", ".join(repr(c) for c in spaced),
+                     ", ".join(repr(c.strip()) for c in spaced))
 
 
 def _read_gaze(path: Path, units: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     table = read_number_table(path, ["t", "x", "y"], optional=["confidence"])
+    _checked_header(path, table.header, GAZE_COLUMNS)
     t = _times(table, strict=True)
     xy = np.column_stack([check_finite(table, table.floats(c, allow_empty=True), c,
                                        allow_nan=True) for c in "xy"]).reshape(len(table), 2)
+    _check_both_or_neither(table, xy)
     confidence = table.floats("confidence", optional=True, allow_empty=True)
     if confidence is None:
         confidence = np.ones(len(table))
     check_confidence(table, confidence, allow_nan=True)
-    if units == "normalized":
-        _check_normalized_gaze(table, xy)
+    if units in UNIT_RANGES:
+        _check_unit_gaze(table, xy, units)
     return t, xy, confidence
 
 
@@ -233,9 +300,20 @@ def _read_corners(table: CsvTable, xy: np.ndarray) -> np.ndarray | None:
     return values.reshape(len(table), 4, 2)
 
 
+def _check_both_or_neither(table: CsvTable | NumberTable, xy: np.ndarray) -> None:
+    """x and y of each row both numbers or both empty: one alone is a broken row, not a blink
+    (a gaze sample with x NaN and y known was taken as no gaze, silently)."""
+    half = np.isnan(xy[:, 0]) != np.isnan(xy[:, 1])
+    if np.any(half):
+        k = int(np.flatnonzero(half)[0])
+        raise DataFileError(table.path, int(table.lines[k]), "x" if np.isnan(xy[k, 0]) else "y",
+                            "x and y must both be given or both be empty")
+
+
 def _read_objects(path: Path, units: str) -> tuple[tuple[str, ...], np.ndarray, np.ndarray,
                                                    np.ndarray, np.ndarray | None]:
     table = read_csv_table(path)
+    _checked_header(path, table.header, OBJECT_COLUMNS)
     t = _times(table)
     names = table.texts("object")
     for k, name in enumerate(names):
@@ -243,16 +321,12 @@ def _read_objects(path: Path, units: str) -> tuple[tuple[str, ...], np.ndarray, 
             raise DataFileError(path, int(table.lines[k]), "object", "empty object name")
     xy = np.column_stack([check_finite(table, table.floats(c, allow_empty=True), c,
                                        allow_nan=True) for c in "xy"]).reshape(len(table), 2)
-    half = np.isnan(xy[:, 0]) != np.isnan(xy[:, 1])
-    if np.any(half):
-        k = int(np.flatnonzero(half)[0])
-        raise DataFileError(path, int(table.lines[k]), "x" if np.isnan(xy[k, 0]) else "y",
-                            "x and y must both be given or both be empty")
+    _check_both_or_neither(table, xy)
     corners = _read_corners(table, xy)
-    if units == "normalized":
-        _check_normalized_positions(table, xy, ("x", "y"))
+    if units in UNIT_RANGES:
+        _check_unit_positions(table, xy, ("x", "y"), units)
         if corners is not None:
-            _check_normalized_positions(table, corners.reshape(len(table), -1), CORNER_COLUMNS)
+            _check_unit_positions(table, corners.reshape(len(table), -1), CORNER_COLUMNS, units)
     objects = tuple(dict.fromkeys(names))
     lookup = {n: i for i, n in enumerate(objects)}
     index = np.array([lookup[n] for n in names], dtype=np.int64)
@@ -262,6 +336,7 @@ def _read_objects(path: Path, units: str) -> tuple[tuple[str, ...], np.ndarray, 
 def _read_events(path: Path, objects: Sequence[str],
                  ) -> tuple[np.ndarray, np.ndarray, tuple[tuple[int, ...] | None, ...]]:
     table = read_csv_table(path)
+    _checked_header(path, table.header, EVENT_COLUMNS)
     t = _times(table)
     lookup = {name: i for i, name in enumerate(objects)}
 
@@ -455,6 +530,9 @@ def episode_from_world(gaze: GazePositions, detections: MarkerDetections,
     position is its marker centre in each world frame where the marker is detected, from that
     frame's timestamp, and unknown (an empty row) from the first frame where it is not.
     """
+    for problem in world_timing_problems(np.asarray(world_timestamps, dtype=float),
+                                         gaze.timestamp, "world_timestamps", gaze.path):
+        _log.warning(problem)
     tracks = marker_tracks(detections, marker_objects)
     object_rows: dict[str, list[tuple[float, float, float]]] = {}
     for name, per_frame in tracks.items():

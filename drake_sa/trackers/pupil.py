@@ -76,6 +76,7 @@ __all__ = [
     "read_marker_detections",
     "read_surface_gaze",
     "read_world_timestamps",
+    "world_timing_problems",
     "surface_name",
     "world_video_size",
 ]
@@ -487,6 +488,34 @@ def read_world_timestamps(path: Path | str) -> np.ndarray:
     return values
 
 
+#: The longest mean frame period a world camera has [s]: Pupil's run at 30-120 Hz, and one in
+#: milliseconds (33 for 30 Hz) is what a mean above 1 s most likely is.
+MAX_WORLD_FRAME_PERIOD_S = 1.0
+
+
+def world_timing_problems(world_t: np.ndarray, gaze_t: np.ndarray, world_path: Path | str,
+                          gaze_path: Path | str) -> list[str]:
+    """What is suspicious in a recording's clocks, as warnings (the data stays usable): world
+    timestamps far apart (in ms, not s), and gaze that never falls within the world video's
+    time span (another recording's, or another clock's) — each left as it is, the gaze would
+    silently meet no frame."""
+    problems = []
+    if world_t.size > 1:
+        period = float(np.mean(np.diff(world_t)))
+        if period > MAX_WORLD_FRAME_PERIOD_S:
+            problems.append(f"{world_path}: frames {period:.3g} s apart on average (a world "
+                            f"camera's are 1/30-1/120 s): are the timestamps in ms?")
+    if world_t.size and gaze_t.size:
+        first, last = float(world_t[0]), float(world_t[-1])
+        inside = (gaze_t >= first) & (gaze_t <= last)
+        if not np.any(inside):
+            problems.append(f"{gaze_path}: no gaze sample lies within the world video's time "
+                            f"span [{first:.6g}, {last:.6g}] s (the gaze spans "
+                            f"[{float(np.min(gaze_t)):.6g}, {float(np.max(gaze_t)):.6g}] s): "
+                            "another recording's, or another clock's?")
+    return problems
+
+
 @dataclasses.dataclass(frozen=True)
 class RecordingInfo:
     """``info.player.json``: the recording's clocks and metadata."""
@@ -517,6 +546,27 @@ def _unique_keys(pairs: list[tuple[str, object]]) -> dict:
     return data
 
 
+#: The deepest nesting a JSON file we read may have: episode.json and Pupil's info files nest 2
+#: levels; json's parser recurses once per level, and 1,000 levels overflowed Python's stack.
+MAX_JSON_DEPTH = 64
+_JSON_STRING = re.compile(r'"(?:[^"\\]|\\.)*"')
+
+
+def _too_deep(text: str) -> int | None:
+    """The 1-based line where ``text``'s brackets first nest deeper than MAX_JSON_DEPTH, if
+    they do (brackets inside strings do not count). Iterative, so it runs before json does."""
+    depth = 0
+    for line, row in enumerate(_JSON_STRING.sub('""', text).splitlines(), start=1):
+        for char in row:
+            if char in "[{":
+                depth += 1
+                if depth > MAX_JSON_DEPTH:
+                    return line
+            elif char in "]}":
+                depth -= 1
+    return None
+
+
 def load_json(path: Path | str) -> dict:
     """A JSON object from a UTF-8 file (a byte-order mark allowed); a syntax error, bytes that
     are not UTF-8, a key given twice or nesting too deep name the file (and line and column)."""
@@ -531,15 +581,16 @@ def load_json(path: Path | str) -> dict:
         line = raw[:e.start].count(b"\n") + 1
         raise DataFileError(path, line, None, f"not UTF-8 text (byte 0x{raw[e.start]:02x} at "
                             f"offset {e.start})") from None
+    deep = _too_deep(text)
+    if deep is not None:
+        raise DataFileError(path, deep, None, f"nested more than {MAX_JSON_DEPTH} levels deep "
+                            "(an episode's or a recording's description nests 2)")
     try:
         data = json.loads(text, object_pairs_hook=_unique_keys)
     except json.JSONDecodeError as e:
         raise DataFileError(path, e.lineno, None, f"column {e.colno}: invalid JSON ({e.msg})") from None
     except ValueError as e:                      # _unique_keys
         raise DataFileError(path, None, None, str(e)) from None
-    except RecursionError:
-        raise DataFileError(path, None, None, "nested too deeply to be an episode's or a "
-                            "recording's description") from None
     if not isinstance(data, dict):
         raise DataFileError(path, 1, None, "expected a JSON object")
     return data

@@ -16,11 +16,13 @@ here.
 What the client accepts (a live stream must not stop on one bad message: every message refused
 is dropped, counted and logged, the first of each kind as a warning):
 
-- a message of at most MAX_MESSAGE_BYTES (1 MiB; a gaze datum is a few kB): ZMQ refuses a
-  bigger one as soon as its header arrives (ZMQ_MAXMSGSIZE), so none fills memory or holds up
-  the stream; it cuts that connection, which the client sees on its socket monitor and
-  replaces at once with a new handshake (one reconnection per oversize message, counted in
-  :attr:`PupilGazeClient.oversize_count`);
+- a message of at most MAX_MESSAGE_BYTES (1 MiB; a gaze datum is a few kB): a bigger one is
+  dropped as it is read, and the samples beside it are kept (counted in
+  :attr:`PupilGazeClient.oversize_count`). Beyond MAX_WIRE_MESSAGE_BYTES (16 MiB), ZMQ refuses
+  it as soon as its header arrives (ZMQ_MAXMSGSIZE), so none fills memory; that cuts the
+  connection, which the client sees on its socket monitor and replaces at once with a new
+  handshake (one reconnection per such message, counted the same way; the samples in flight
+  then are lost);
 - a gaze datum (:func:`decode_gaze`): two frames, a msgpack map with a finite ``timestamp``,
   ``confidence`` in [0, 1] and ``norm_pos`` of two numbers (NaN only with confidence 0: a
   blink, as Pupil sends them); else :attr:`~PupilGazeClient.garbage_count`;
@@ -29,8 +31,9 @@ is dropped, counted and logged, the first of each kind as a warning):
   (10 s) of the running clock: no more than that before the last accepted sample, nor more
   than that plus the wall-clock time since it after it. CLOCK_RESYNC_SAMPLES (10) samples in a
   row that agree with one another on another clock (a restarted Capture) become the running
-  clock (counted in :attr:`~PupilGazeClient.clock_resets`); the others are
-  :attr:`~PupilGazeClient.bad_time_count`.
+  clock (counted in :attr:`~PupilGazeClient.clock_resets`) once the running one has been silent
+  for CLOCK_SILENCE_S (0.5 s), so a burst of bad timestamps inside a good stream never takes
+  it over; the others are :attr:`~PupilGazeClient.bad_time_count`.
 """
 
 from __future__ import annotations
@@ -59,14 +62,23 @@ DEFAULT_GAZE_TOPIC = "gaze.3d.01."
 #: The largest message the client accepts [bytes]: Capture's gaze datum, with the one or two
 #: pupil data it came from and their 3d eye models, is a few kB.
 MAX_MESSAGE_BYTES = 1 << 20
+#: The largest message ZMQ reads at all [bytes], a memory bound: a bigger one cuts the
+#: connection (and the samples in flight with it). Between the two the client drops the message
+#: itself and keeps the stream (at 1 MiB ZMQ cut it, losing the good samples sent beside it).
+MAX_WIRE_MESSAGE_BYTES = 16 << 20
 #: The largest plausible Pupil time [s]: 317 years (Unix time is 1.7e9 s in 2024).
 MAX_PUPIL_TIME_S = 1e10
 #: How far a timestamp may step from the last accepted one [s]: back (out of order), or ahead
 #: beyond the wall-clock time since that one arrived (a recording streamed faster than real time
 #: still steps a few ms a sample).
 MAX_CLOCK_STEP_S = 10.0
-#: Samples in a row agreeing on a new clock that make it the running one.
+#: Samples in a row agreeing on a new clock that make it the running one...
 CLOCK_RESYNC_SAMPLES = 10
+#: ...once the running clock has been silent this long [s] (wall time since its last sample).
+#: A restarted Capture is silent for seconds, and a time sync moves every sample at once; a
+#: burst of bad timestamps inside a good stream is neither (30 of them, in range and agreeing,
+#: once made the client follow them after 10 and drop the good samples after). Our choice.
+CLOCK_SILENCE_S = 0.5
 #: A connection ZMQ cuts and does not retry within this time [s] was cut for a protocol error,
 #: here an oversize message (a tracker that went away is retried at once).
 CUT_GRACE_S = 0.1
@@ -96,8 +108,10 @@ class GazeClock:
     """
 
     def __init__(self, max_step_s: float = MAX_CLOCK_STEP_S,
-                 resync_samples: int = CLOCK_RESYNC_SAMPLES):
+                 resync_samples: int = CLOCK_RESYNC_SAMPLES,
+                 silence_s: float = CLOCK_SILENCE_S):
         self.max_step_s, self.resync_samples = float(max_step_s), int(resync_samples)
+        self.silence_s = float(silence_s)
         #: The last accepted timestamp (None before the first) and when it arrived.
         self.last: float | None = None
         self._last_wall = 0.0
@@ -118,7 +132,7 @@ class GazeClock:
             return None
         c = self._candidate
         count = c[2] + 1 if c is not None and self._follows(t, c[0], c[1], now) else 1
-        if count >= self.resync_samples:
+        if count >= self.resync_samples and now - self._last_wall >= self.silence_s:
             self.resets += 1
             self.last, self._last_wall, self._candidate = t, now, None
             return None
@@ -355,7 +369,7 @@ class PupilGazeClient:
         sub = self._context.socket(zmq.SUB)
         sub.setsockopt(zmq.LINGER, 0)
         sub.setsockopt(zmq.RCVHWM, self._rcvhwm)
-        sub.setsockopt(zmq.MAXMSGSIZE, MAX_MESSAGE_BYTES)
+        sub.setsockopt(zmq.MAXMSGSIZE, MAX_WIRE_MESSAGE_BYTES)
         # Who cut the connection: ZMQ retries one the tracker dropped, not one it cut itself
         self._monitor = sub.get_monitor_socket(zmq.EVENT_DISCONNECTED
                                                | zmq.EVENT_CONNECT_RETRIED | zmq.EVENT_CONNECTED)
@@ -395,7 +409,7 @@ class PupilGazeClient:
         if self._cut_since is None or (now - self._cut_since < CUT_GRACE_S and not stalled):
             return False
         self._close_sub()
-        self._drop("oversize", f"a message over {MAX_MESSAGE_BYTES} bytes (ZMQ cut the "
+        self._drop("oversize", f"a message over {MAX_WIRE_MESSAGE_BYTES} bytes (ZMQ cut the "
                    "connection; subscribing again)")
         return True
 
@@ -408,6 +422,11 @@ class PupilGazeClient:
             except zmq.Again:
                 break
             got_any = True
+            size = sum(len(frame) for frame in frames)
+            if size > MAX_MESSAGE_BYTES:
+                self._drop("oversize", f"a message of {size} bytes (over {MAX_MESSAGE_BYTES}; "
+                           "a gaze datum is a few kB)")
+                continue
             try:
                 sample = decode_gaze(frames)
             except BadGazeMessage as error:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import math
 from pathlib import Path
 
@@ -68,10 +69,31 @@ BAD = [
      "'cup' listed more than once"),
     ("events.csv", "t,object\n2.0,cup\n1.0,can\n", None, 3, "t",
      "times must not decrease (1.0 after 2.0)"),
+    # One coordinate alone is a broken row, not a blink.
+    ("gaze.csv", "t,x,y\n0.0,0.5,0.2\n1.0,,0.1\n", None, 3, "x",
+     "x and y must both be given or both be empty"),
+    ("gaze.csv", "t,x,y\n0.0,0.5,0.2\n1.0,0.4,nan\n", None, 3, "y",
+     "x and y must both be given or both be empty"),
+    # A misspelt or recased documented column: its data would be dropped silently (every sample
+    # then at confidence 1, every candidate list the default).
+    ("gaze.csv", "t,x,y,confidense\n0.0,0.5,0.2,0.1\n", None, 1, "confidense",
+     "unknown column; did you mean 'confidence'? (the columns are t, x, y, confidence)"),
+    ("gaze.csv", "t,x,y,Confidence\n0.0,0.5,0.2,0.1\n", None, 1, "Confidence",
+     "unknown column; did you mean 'confidence'?"),
+    ("events.csv", "t,object,candidate\n2.0,cup,cup;can\n", None, 1, "candidate",
+     "unknown column; did you mean 'candidates'?"),
+    ("objects.csv", "t,object,x,y,X0\n0,cup,0,0,1\n", None, 1, "X0",
+     "unknown column; did you mean 'x0'?"),
     # pixels declared normalized: the objects (every row) ...
     ("objects.csv", "t,object,x,y\n0,cup,0.2,0.3\n0,can,640,360\n", {"units": "normalized"}, 3,
      "x", "640 is outside [-1, 2], but the units are 'normalized' (episode.json): are these "
      "pixels or a length?"),
+    # cm declared m: a table's objects 50 m apart
+    ("objects.csv", "t,object,x,y\n0,cup,0.2,0.3\n0,can,55,30\n", {"units": "m"}, 3, "x",
+     "55 is outside [-20, 20], but the units are 'm' (episode.json): are these cm or pixels?"),
+    ("gaze.csv", "t,x,y\n0,0.5,0.5\n1,64,36\n1.9,70,30\n", {"units": "m"}, 3, "x",
+     "2 of 3 gaze positions lie outside [-20, 20], the first here (64), but the units are 'm' "
+     "(episode.json): are these cm or pixels?"),
     # ... and the gaze (most of it: gaze may leave a surface now and then)
     ("gaze.csv", "t,x,y\n0,0.5,0.5\n1,640,360\n1.9,700,300\n", {"units": "normalized"}, 3, "x",
      "2 of 3 gaze positions lie outside [-1, 2], the first here (640), but the units are "
@@ -83,13 +105,40 @@ BAD = [
 def test_bad_data_names_file_line_and_column(tmp_path, name, text, meta, line, column, message):
     folder = episode(tmp_path / "ep", meta=meta)
     (folder / name).write_text(text)
-    if meta and meta.get("units") == "normalized" and name != "objects.csv":
+    if meta and meta.get("units") in ("normalized", "m") and name != "objects.csv":
         (folder / "objects.csv").write_text("t,object,x,y\n0,cup,0.5,0.5\n0,can,0.1,0.9\n")
     with pytest.raises(DataFileError) as info:
         read_episode(folder)
-    assert str(info.value) == f"{folder / name}:{line}: column {column!r}: {message}"
+    assert str(info.value).startswith(f"{folder / name}:{line}: column {column!r}: {message}")
     with pytest.raises(DrakeSaError, match="^" + str(folder / name).replace(".", r"\.")):
         run_cli([str(folder)])                 # the command: one line, exit status 2, no trace
+
+
+def test_an_event_far_from_the_gaze_is_refused_or_has_no_over_time_queries(tmp_path):
+    # 1e7 s after the gaze (a clock in another unit): 1e8 over-time queries every 0.1 s; 1e308
+    # overflowed their count.
+    for t in ("1e7", "1e308"):
+        folder = episode(tmp_path / t, events=f"t,object\n{t},cup\n")
+        with pytest.raises(DrakeSaError, match=rf"episode {t}: events.csv: event 1 \(t = "
+                           r".* s after the first gaze sample: over-time queries every 0.1 s "
+                           r"would number .* \(at most 3,600,000\); are the times in seconds"):
+            run_cli([str(folder)])
+    assert run_cli([str(tmp_path / "1e7"), "--over-time-step", "0"]) == 0   # leads only: fine
+    # Long before the first gaze sample: no over-time queries (their arrays were indexed empty).
+    folder = episode(tmp_path / "before", events="t,object\n-1e308,cup\n")
+    assert run_cli([str(folder)]) == 0
+
+
+def test_an_undocumented_column_or_a_spaced_name_is_a_warning(tmp_path, caplog):
+    folder = episode(tmp_path / "ep", gaze="t,x,y,confidence ,pupil_mm\n0.0,0.5,0.2,0.2,3\n"
+                     "1.0,0.0,0.1,0.9,3\n1.9,0.1,0.0,0.8,3\n")
+    with caplog.at_level(logging.WARNING):
+        got = read_episode(folder)
+    gaze = folder / "gaze.csv"
+    assert f"{gaze}:1: column(s) 'pupil_mm' are not gaze.csv's and are ignored" in caplog.text
+    assert f"{gaze}:1: column name(s) 'confidence ' have spaces around them; read as " \
+           "'confidence'" in caplog.text
+    np.testing.assert_array_equal(got.gaze_confidence, [0.2, 0.9, 0.8])   # read, not dropped
 
 
 def test_normalized_gaze_may_leave_the_surface_sometimes(tmp_path):
