@@ -40,5 +40,12 @@ class DataFileError(DrakeSaError):
         self.path, self.line, self.column = Path(path), line, column
 
 
+class DatasetError(DataFileError):
+    """Data that breaks a documented convention of its whole dataset (a participant its listing
+    does not know, timestamps in seconds where ms are documented, a missing ``setup/``): no
+    repair can guess what was meant, and skipping the recording would hide it, so an import
+    stops at it."""
+
+
 __all__ = ["DrakeSaError", "ScenarioError", "UnreachableGoal", "ReplayError", "OptionError",
-           "DataFileError"]
+           "DataFileError", "DatasetError"]

@@ -40,9 +40,14 @@ episode.json's keys (each optional):
 
     units        "px" | "normalized" | "m" | "cm" (default "px")
     sigma        a positive number: the likelihood's σ in ``units`` (default: the replay's)
-    source, description, licence, participant, recording
+    source, description, licence, participant, recording, configuration, tracker
                  text, kept in :attr:`Episode.metadata`; ``participant`` groups episodes for
-                 participant-disjoint cross-validation (``drake-sa replay --cv participants``)
+                 participant-disjoint cross-validation (``drake-sa replay --cv participants``);
+                 ``configuration`` names the eye-tracker set-up (``head_mounted``, ``remote``),
+                 which ``drake-sa replay --by configuration`` reports separately
+    repairs      a list of {"kind", "file", "rows", "line"}: what an importer repaired in the
+                 source recording (kind; the source file; how many rows; the first one's line),
+                 kept in :attr:`Episode.repairs`
 
 A known key with a value of the wrong type is an error; an unknown key is a warning (and is
 dropped). Any other column in a CSV file is ignored. Any source whose gaze and objects share a 2D
@@ -83,7 +88,10 @@ DEFAULT_UNITS = "px"
 #: Where "normalized" positions may lie: the surface's [0, 1] with one unit of margin each side.
 NORMALIZED_RANGE = (-1.0, 2.0)
 #: episode.json's free-text keys, kept in Episode.metadata.
-METADATA_KEYS = ("source", "description", "licence", "participant", "recording")
+METADATA_KEYS = ("source", "description", "licence", "participant", "recording", "configuration",
+                 "tracker")
+#: The keys of each of episode.json's ``repairs``: text, text, a count, a line number.
+REPAIR_KEYS = {"kind": str, "file": str, "rows": int, "line": int}
 CORNER_COLUMNS = tuple(f"{a}{i}" for i in range(4) for a in "xy")
 
 
@@ -96,7 +104,8 @@ class Episode:
     event_object (E,) index of the goal; event_candidates: per event a tuple of object indices, or
     None for "every object with a known position at t"; units; sigma (None: the replay's default);
     name; object_corners (M, 4, 2) per object row, or None when objects.csv has no outlines;
-    metadata: episode.json's text keys (METADATA_KEYS).
+    metadata: episode.json's text keys (METADATA_KEYS); repairs: episode.json's ``repairs``, what
+    the importer repaired in the source recording (REPAIR_KEYS each).
     """
 
     gaze_t: np.ndarray
@@ -114,6 +123,12 @@ class Episode:
     name: str = ""
     object_corners: np.ndarray | None = None
     metadata: Mapping[str, str] = dataclasses.field(default_factory=dict)
+    repairs: tuple[Mapping[str, str | int], ...] = ()
+
+    @property
+    def configuration(self) -> str:
+        """episode.json's ``configuration`` (the eye-tracker set-up), else ""."""
+        return self.metadata.get("configuration", "")
 
     @property
     def participant(self) -> str:
@@ -292,12 +307,25 @@ def _read_events(path: Path, objects: Sequence[str],
     return t, goals, tuple(candidates)
 
 
-def _read_meta(path: Path) -> tuple[str, float | None, dict[str, str]]:
-    """(units, sigma, metadata) from episode.json (see the module docstring for the rules)."""
+def _read_repairs(path: Path, value: object) -> tuple[dict[str, str | int], ...]:
+    """episode.json's ``repairs``: a list of objects with REPAIR_KEYS' types."""
+    if not isinstance(value, list):
+        raise DataFileError(path, None, "repairs", f"expected a list, got {value!r}")
+    for item in value:
+        if (not isinstance(item, dict) or set(item) != set(REPAIR_KEYS) or any(
+                not isinstance(item[k], t) or isinstance(item[k], bool)
+                for k, t in REPAIR_KEYS.items())):
+            raise DataFileError(path, None, "repairs", "expected objects with kind (text), file "
+                                f"(text), rows and line (whole numbers), got {item!r}")
+    return tuple(dict(item) for item in value)
+
+
+def _read_meta(path: Path) -> tuple[str, float | None, dict[str, str], tuple]:
+    """(units, sigma, metadata, repairs) from episode.json (see the module docstring)."""
     if not path.exists():
-        return DEFAULT_UNITS, None, {}
+        return DEFAULT_UNITS, None, {}, ()
     data = load_json(path)
-    known = ("units", "sigma") + METADATA_KEYS
+    known = ("units", "sigma", "repairs") + METADATA_KEYS
     for key in sorted(set(data) - set(known)):
         _log.warning("%s: unknown key %r ignored; expected %s", path, key, ", ".join(known))
     units = data.get("units", DEFAULT_UNITS)
@@ -313,7 +341,8 @@ def _read_meta(path: Path) -> tuple[str, float | None, dict[str, str]]:
             if not isinstance(data[key], str):
                 raise DataFileError(path, None, key, f"expected text, got {data[key]!r}")
             metadata[key] = data[key]
-    return units, None if sigma is None else float(sigma), metadata
+    repairs = _read_repairs(path, data["repairs"]) if "repairs" in data else ()
+    return units, None if sigma is None else float(sigma), metadata, repairs
 
 
 def read_episode(folder: Path | str) -> Episode:
@@ -321,7 +350,7 @@ def read_episode(folder: Path | str) -> Episode:
     folder = Path(folder)
     if not folder.is_dir():
         raise DataFileError(folder, None, None, "not an episode folder (no such directory)")
-    units, sigma, metadata = _read_meta(folder / "episode.json")   # the units decide the ranges
+    units, sigma, metadata, repairs = _read_meta(folder / "episode.json")  # units decide ranges
     gaze_t, gaze_xy, confidence = _read_gaze(folder / "gaze.csv", units)
     objects, object_t, object_index, object_xy, corners = _read_objects(folder / "objects.csv",
                                                                         units)
@@ -330,7 +359,7 @@ def read_episode(folder: Path | str) -> Episode:
     event_t, event_object, candidates = _read_events(folder / "events.csv", objects)
     episode = Episode(gaze_t, gaze_xy, confidence, objects, object_t, object_index, object_xy,
                       event_t, event_object, candidates, units, sigma, folder.name, corners,
-                      metadata)
+                      metadata, repairs)
     _log.debug("%s: %d gaze samples, %d objects, %d events", folder, gaze_t.size, len(objects),
                event_t.size)
     return episode
@@ -371,6 +400,8 @@ def write_episode(episode: Episode, folder: Path | str) -> Path:
     if episode.sigma is not None:
         meta["sigma"] = episode.sigma
     meta.update({k: v for k, v in episode.metadata.items() if k in METADATA_KEYS})
+    if episode.repairs:
+        meta["repairs"] = [dict(r) for r in episode.repairs]
     (folder / "episode.json").write_text(json.dumps(meta, indent=2) + "\n")
     return folder
 

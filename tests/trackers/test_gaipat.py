@@ -180,9 +180,10 @@ def _set(row: int, column: str, value: str):
      "expected a whole number >= 0, got '-1'"),
 ])
 def test_malformed_input_names_file_line_and_column(tmp_path, kwargs, file, line, column, message):
+    """Strict: the first defect, repairable or not, is the error."""
     folder = write_recording(tmp_path / "P1" / "car" / "table", **kwargs)
     with pytest.raises(DataFileError) as err:
-        load_recording(folder)
+        load_recording(folder, strict=True)
     assert (err.value.path.name, err.value.line, err.value.column) == (file, line, column)
     assert message in str(err.value)
     assert str(err.value).startswith(f"{folder / file}:{line}: column '{column}': ")
@@ -219,9 +220,18 @@ def test_an_outline_needs_all_eight_corner_columns(recording, tmp_path):
         read_episode(folder)
 
 
+def write_setup(src: Path, setups: dict[str, str]) -> Path:
+    """The dataset's setup/participants.csv listing these participants' configurations."""
+    (src / "setup").mkdir(parents=True, exist_ok=True)
+    path = src / "setup" / "participants.csv"
+    path.write_text("id,setup\n" + "".join(f"{p},{s}\n" for p, s in setups.items()))
+    return path
+
+
 def test_import_command_writes_the_chosen_participants(tmp_path, capsys):
     write_recording(tmp_path / "src" / "participants" / "P1" / "car" / "table")
     write_recording(tmp_path / "src" / "participants" / "P2" / "car" / "table")
+    write_setup(tmp_path / "src", {"P1": HEAD_MOUNTED, "P2": HEAD_MOUNTED})
     assert main(["import", "gaipat", str(tmp_path / "src"), "--out", str(tmp_path / "out"),
                  "--participants", "P2"]) == 0
     assert [p.name for p in (tmp_path / "out").iterdir()] == ["P2_car"]
@@ -291,15 +301,17 @@ def test_only_the_asked_configuration_is_read(tmp_path):
 def test_import_skips_a_recording_it_cannot_read_and_says_why(tmp_path, capsys):
     src = tmp_path / "src"
     write_recording(src / "participants" / "P1" / "car" / "table")
-    # P2's tracker reports confidence on another scale: the reader refuses the value 3.
+    # P2's glasses report confidence 3, off Pupil's 0-1 scale: not clear, so skipped.
     ms = 1_000_000 + 50 * np.arange(200)
     write_recording(src / "participants" / "P2" / "car" / "table",
                     pupil_rows=[f"{t},3,2" for t in ms])
+    write_setup(src, {"P1": HEAD_MOUNTED, "P2": HEAD_MOUNTED})
     assert main(["import", "gaipat", str(src), "--out", str(tmp_path / "out")]) == 0
     captured = capsys.readouterr()
     assert [p.name for p in (tmp_path / "out").iterdir()] == ["P1_car"]
     assert "1 episodes of 1 participants, 2 events" in captured.out
-    assert "1 recordings skipped" in captured.out
+    assert (f"skipped 1 recordings (the reason of each above):\n  "
+            f"{src / 'participants' / 'P2' / 'car' / 'table'}\n") in captured.out
     assert (f"skipped {src / 'participants' / 'P2' / 'car' / 'table'}: " in captured.err
             and "pupil_info.csv:2: column 'confidence_right': confidence must be in [0, 1], "
                 "got 3" in captured.err)
@@ -311,12 +323,11 @@ def test_import_skips_a_recording_it_cannot_read_and_says_why(tmp_path, capsys):
                  "--participants", "P2"]) == 2
     assert "none of its 1 recordings could be read" in capsys.readouterr().err
     # --setup keeps one configuration (setup/participants.csv).
-    (src / "setup").mkdir(exist_ok=True)
-    (src / "setup" / "participants.csv").write_text("id,setup\nP1,head_mounted\nP2,remote\n")
+    write_setup(src, {"P1": HEAD_MOUNTED, "P2": "remote"})
     assert main(["import", "gaipat", str(src), "--out", str(tmp_path / "hm"),
                  "--setup", "head_mounted"]) == 0
     captured = capsys.readouterr()
-    assert "skipped" not in captured.out + captured.err
+    assert "skipped 0 recordings" in captured.out and "skipped" not in captured.err
     assert [p.name for p in (tmp_path / "hm").iterdir()] == ["P1_car"]
 
 
