@@ -357,6 +357,13 @@ COMMANDS: dict[str, Run | Check] = {
     "drake-sa replay episodes/gaipat/* --model attention --fit --save-params "
     "attention_params.json": Check(
         "needs the GAIPAT episodes; about 50 s; would overwrite attention_params.json"),
+    "drake-sa import gaipat GAIPAT_DIR --out episodes/gaipat_all": Check(
+        "needs GAIPAT_DIR; about 6 s (the suite's test_every_recording_of_both_"
+        "configurations_imports runs it on the shared data)"),
+    "drake-sa replay episodes/gaipat_all/* --by configuration": Check(
+        "needs the GAIPAT episodes of both configurations; about 7 s"),
+    "drake-sa replay episodes/gaipat_all/* --by configuration --model kalman": Check(
+        "needs the GAIPAT episodes of both configurations; about 7 s"),
     "time drake-sa replay episodes/gaipat/*": Check("needs the GAIPAT episodes"),
     "drake-sa replay episodes/gaipat/* --model kalman": Check(
         "needs the GAIPAT episodes; about 4 s"),

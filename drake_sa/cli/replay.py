@@ -121,6 +121,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--cv", choices=("participants",), default=None,
                    help="leave one participant out: fit on the others, score the one left out "
                    "(participant from episode.json, else one per episode)")
+    p.add_argument("--by", choices=("configuration",), default=None,
+                   help="configuration: score the episodes of each eye-tracker configuration "
+                   "(episode.json's configuration: head_mounted, remote, ...) separately, one "
+                   "table each, with the same parameters: the package's (or --params), or with "
+                   "--fit fitted on the first configuration only (head_mounted when present), "
+                   "and the baselines calibrated on it too, so the others are transfer tests")
     p.add_argument("--iterations", type=integer(Range(1, 100_000, integer=True)), default=300,
                    metavar="N",
                    help="Nelder-Mead iterations per fit (default: %(default)s)")
@@ -340,6 +346,13 @@ def run(args: argparse.Namespace) -> int:
     if not episodes:
         raise ReplayError("no episode has an event (a row of events.csv) to score: "
                           + ", ".join(str(p) for p in args.episodes))
+    if args.by is not None:
+        return _run_by_configuration(args, model, episodes, episode_paths, without_events)
+    configurations = sorted({ep.configuration for ep in episodes})
+    if len(configurations) > 1:
+        print(f"note: these episodes come from {len(configurations)} eye-tracker "
+              f"configurations ({', '.join(c or 'unspecified' for c in configurations)}), "
+              "scored together here; --by configuration scores each separately")
     units = sorted({ep.units for ep in episodes})
     if (args.fit or args.cv) and len(units) > 1:
         raise ReplayError(f"--fit and --cv need episodes in one unit, got {', '.join(units)}")
@@ -426,6 +439,97 @@ def run(args: argparse.Namespace) -> int:
     if args.plots is not None:
         _write(args.plots / "accuracy_vs_lead.png", "--plots",
                lambda p: _plots(args.plots, report, model))
+    return 0
+
+
+def configuration_groups(episodes: list[Episode]) -> dict[str, list[int]]:
+    """Episode indices per configuration (episode.json's; "unspecified" without one), the
+    head-mounted first (the one the package's parameters are fitted on), then by name."""
+    groups: dict[str, list[int]] = {}
+    for k, ep in enumerate(episodes):
+        groups.setdefault(ep.configuration or "unspecified", []).append(k)
+    return dict(sorted(groups.items(), key=lambda kv: (kv[0] != "head_mounted", kv[0])))
+
+
+def _run_by_configuration(args: argparse.Namespace, model: str, episodes: list[Episode],
+                          paths: list[Path], without_events: list[str]) -> int:
+    """``--by configuration``: one table per configuration, every one scored with the same
+    parameters and baseline calibration, fitted (with --fit) on the first configuration only."""
+    if args.cv:
+        raise ReplayError("--by configuration scores every configuration with one set of "
+                          "parameters; --cv fits per fold: run it on one configuration's "
+                          "episodes")
+    if args.plots is not None:
+        raise ReplayError("--plots draws one report; with --by configuration, plot each "
+                          "configuration's episodes in a run of its own")
+    units = sorted({ep.units for ep in episodes})
+    if len(units) > 1:
+        raise ReplayError(f"--by configuration scores every configuration with one set of "
+                          f"parameters, which needs one unit; got {', '.join(units)}")
+    if args.floor is not None and args.floor > 1.0 / max(len(ep.objects) for ep in episodes):
+        raise ReplayError(f"--floor {args.floor:g}: above 1/(the episodes' objects)")
+    started = time.perf_counter()
+    groups = configuration_groups(episodes)
+    prepared = {}
+    for name, index in groups.items():
+        eps, ps = [episodes[k] for k in index], [paths[k] for k in index]
+        sigmas = [_sigma_for(args, ep) for ep in eps]
+        prep = prepare(eps, args.leads, args.min_confidence, sigmas, args.over_time_step)
+        prepared[name] = _leave_out_without_gaze(args, eps, ps, sigmas, prep)
+    reference = next(iter(prepared))
+    _, _, ref_sigmas, ref_prep, _ = prepared[reference]
+    params = _start_params(args, model, units[0])
+    extra: dict = {}
+    if args.fit:
+        if params.get("sigma") is None:
+            params["sigma"] = float(np.exp(np.mean(np.log(ref_sigmas))))
+        params, log_lik = fit_model(ref_prep, model, params, iterations=args.iterations,
+                                    step=args.step, objective=args.objective)
+        extra["fit"] = {**params, "objective": args.objective, "fitted_on": reference,
+                        OBJECTIVE_KEYS[args.objective]: log_lik}
+        print(f"fitted by maximum likelihood ({args.objective}) on the {reference} episodes: "
+              + ", ".join(f"{k} {v:.4g}" for k, v in params.items() if isinstance(v, float)))
+    scales = {name: fit_baseline(ref_prep, name, objective=args.objective) for name in BASELINES}
+    how = "fitted in-sample on " + reference if args.fit else "given parameters"
+    reports, rows = {}, []
+    for name, (eps, ps, sigmas, prep, left_out) in prepared.items():
+        predictions = {model: predict(prep, model, params)}
+        predictions.update({b: predict_baseline(prep, b, scales[b]) for b in BASELINES})
+        report = report_for(prep, predictions, draws=args.bootstrap)
+        report.update(episodes=len(eps), excluded_episodes=left_out,
+                      warnings={"episodes_without_gaze": len(left_out),
+                                "queries_without_gaze": queries_without_gaze(prep)})
+        reports[name] = report
+        role = "" if name == reference else f"; a transfer test of {reference}'s parameters"
+        if left_out:
+            print(f"warning: {len(left_out)} {name} episode(s) without usable gaze left out: "
+                  f"{', '.join(left_out)}")
+        _print_table(report, model, f"configuration {name}: {report['events']} events, "
+                     f"{report['participants']} participant(s), {len(eps)} episodes; model "
+                     f"{model} ({how}; baselines calibrated on {reference}){role}; "
+                     f"{units[0]}")
+        if args.per_event is not None:
+            rows += [[name, *row] for row in per_event_rows(prep, [ep.objects for ep in eps],
+                                                             predictions[model])]
+    report = {"by": "configuration", "reference": reference, "model": model, "params": params,
+              "baseline_params": scales, "units": units, "configurations": reports,
+              "episodes_without_events": without_events,
+              "seconds": time.perf_counter() - started, **extra}
+    if args.save_params is not None:
+        _save_params(args, model, params, {"events": reports[reference]["events"],
+                                           "participants": reports[reference]["participants"],
+                                           "episodes": reports[reference]["episodes"]})
+    if args.json is not None:
+        _write(args.json, "--json", lambda p: p.write_text(json.dumps(report, indent=2) + "\n"))
+    if args.per_event is not None:
+        def write_rows(path: Path) -> None:
+            with path.open("w", newline="") as f:
+                w = csv.writer(f)
+                w.writerow(["configuration", "episode", "event", "lead", "true", "predicted",
+                            "p_true"])
+                w.writerows(rows)
+
+        _write(args.per_event, "--per-event", write_rows)
     return 0
 
 
