@@ -66,6 +66,8 @@ class GazeSourceKind(Mode):
     SIMULATED = "simulated"
     #: A Pupil Core recording stands in for the head: its world video and gaze.
     RECORDING = "recording"
+    #: A live tracker (Pupil Capture's network API) gives the gaze, in the world camera's image.
+    LIVE = "live"
 
 __all__ = ["Condition", "CONDITIONS", "GAZE_CONDITIONS", "PAPER_CONDITIONS",
            "REFERENCE_CONDITION", "UserKind", "USER_KINDS", "GazeSourceKind"]

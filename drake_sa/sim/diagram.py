@@ -68,9 +68,9 @@ def build_diagram(scenario: Scenario, condition: str = "teleop",
     except ValueError as e:
         raise ScenarioError(f"condition: {e}") from None
     with_gaze = condition.uses_gaze
-    # A recording brings its own head and world camera; only simulated gaze needs them built.
+    # A recording brings its own head and world camera; simulated and live gaze need them built.
     station = build_station(scenario, meshcat,
-                            with_gaze and scenario.gaze.source == "simulated")
+                            with_gaze and scenario.gaze.source in ("simulated", "live"))
     builder = DiagramBuilder()
     builder.AddNamedSystem("station", station.diagram)
     true_goal = user_goal_index(scenario)

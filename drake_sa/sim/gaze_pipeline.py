@@ -27,6 +27,7 @@ from drake_sa.gaze.systems.fiducial_localizer import FiducialLocalizer
 from drake_sa.gaze.systems.fixation_likelihood import FixationGoalLikelihood
 from drake_sa.gaze.systems.gaze_camera import GazeCamera
 from drake_sa.gaze.systems.gripper_gaze_weight import GripperGazeWeight
+from drake_sa.gaze.systems.live_gaze import LiveGaze
 from drake_sa.gaze.systems.recorded_gaze import RecordedPupilGaze
 from drake_sa.humans.eye_params import params_with
 from drake_sa.humans.systems.simulated_eyes import SimulatedEyes
@@ -35,6 +36,7 @@ from drake_sa.sim.scenario import Scenario
 from drake_sa.sim.station import Station
 from drake_sa.sim.systems.gaze_display import GazeDisplay
 from drake_sa.sim.systems.gaze_heatmap_recorder import GazeHeatmapRecorder
+from drake_sa.trackers.pupil_network import PupilGazeClient
 
 #: Arm links whose origins stand for "the robot" when the eyes fixate the arm.
 ARM_FIXATION_LINKS = ("j2s7s300_link_3", "j2s7s300_link_4", "j2s7s300_link_5")
@@ -56,11 +58,14 @@ class GazePorts:
     object_centres: OutputPort | None = None
     object_visible: OutputPort | None = None
     sigma_px: float | None = None
+    #: The live tracker's system (gaze.source live), whose client counts the degradation.
+    live: LiveGaze | None = None
 
 
 @dataclasses.dataclass
 class _GazeSource:
-    """Where the gaze and the world image come from: the simulated head, or a recording."""
+    """Where the gaze and the world image come from: the simulated head, a recording, or a live
+    tracker in the simulated head's world camera."""
 
     gaze_point: OutputPort
     image: OutputPort | None       # None: projected fiducials, nothing rendered
@@ -70,6 +75,7 @@ class _GazeSource:
     height: int
     period: float
     eyes: SimulatedEyes | None
+    live: LiveGaze | None = None
 
 
 def _simulated_source(builder: DiagramBuilder, scenario: Scenario, station: Station,
@@ -116,16 +122,37 @@ def _recorded_source(builder: DiagramBuilder, scenario: Scenario) -> _GazeSource
                        recording.height, recording.period, None)
 
 
+def _live_source(builder: DiagramBuilder, scenario: Scenario, station: Station,
+                 X_WE: OutputPort, user_twist: OutputPort, user_goal: OutputPort | None,
+                 true_goal: int, p_WO: np.ndarray) -> _GazeSource:
+    """A live tracker's gaze (Pupil Capture's network API) in the simulated head's world camera
+    image: the head and its camera stay simulated (they place the objects in the image), the
+    simulated eyes' gaze is not used, and neither are their fixation labels."""
+    head = _simulated_source(builder, scenario, station, X_WE, user_twist, user_goal, true_goal,
+                             p_WO)
+    live = scenario.gaze.live
+    client = PupilGazeClient(live.host, live.port, timeout_s=live.timeout_s,
+                             stall_s=live.stall_s, surface=live.surface or None)
+    system = builder.AddNamedSystem("live_gaze", LiveGaze(client, head.width, head.height,
+                                                          head.period, live.max_age_s))
+    return dataclasses.replace(head, gaze_point=system.GetOutputPort("gaze_point"), eyes=None,
+                               live=system)
+
+
 def add_gaze_pipeline(builder: DiagramBuilder, scenario: Scenario, station: Station,
                       X_WE: OutputPort, user_twist: OutputPort, user_goal: OutputPort | None,
                       true_goal: int, meshcat: Meshcat | None = None,
                       video_path: Path | None = None) -> GazePorts:
-    """Adds the gaze source (simulated eyes or a recording), the localiser and the likelihood."""
+    """Adds the gaze source (simulated eyes, a recording or a live tracker), the localiser and
+    the likelihood."""
     gaze, plant = scenario.gaze, station.plant
     names = [g.name for g in station.goals]
     p_WO = np.array([[*g.geometry.p_WG[:2], g.geometry.top_z] for g in station.goals])
     if gaze.source == "recording":
         source = _recorded_source(builder, scenario)
+    elif gaze.source == "live":
+        source = _live_source(builder, scenario, station, X_WE, user_twist, user_goal,
+                              true_goal, p_WO)
     else:
         source = _simulated_source(builder, scenario, station, X_WE, user_twist, user_goal,
                                    true_goal, p_WO)
@@ -191,4 +218,5 @@ def add_gaze_pipeline(builder: DiagramBuilder, scenario: Scenario, station: Stat
                      likelihood.GetOutputPort("rejected_frames"),
                      localizer.GetOutputPort("unknown_marker_count"), recorder,
                      source.gaze_point, localizer.GetOutputPort("object_centres"),
-                     localizer.GetOutputPort("object_visible"), likelihood.sigma_px)
+                     localizer.GetOutputPort("object_visible"), likelihood.sigma_px,
+                     source.live)

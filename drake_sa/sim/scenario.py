@@ -201,14 +201,39 @@ class BeliefConfig:
 
 
 @dataclasses.dataclass
+class LiveGazeConfig:
+    """Where a live tracker is: Pupil Capture's network API (Pupil Remote), and what to take
+    from it (``gaze.source: live``; drake_sa.trackers.pupil_network)."""
+
+    #: Pupil Remote's host (a name or an IP address; Capture's machine) and port (Capture's
+    #: default 50020, its Network API plugin's setting).
+    host: str = "127.0.0.1"
+    port: int = 50020
+    #: "": gaze in Capture's world camera image (topic gaze.). A name: the gaze Capture's Surface
+    #: Tracker maps onto that surface (topic surfaces.NAME; the surface is defined in Capture by
+    #: its AprilTag markers), e.g. a screen showing the simulated world camera's image with
+    #: markers at its corners.
+    surface: str = ""
+    #: A handshake that gets no reply in timeout_s, or a stream with no message for stall_s,
+    #: starts a new handshake; a sample older than max_age_s (wall clock) is no gaze.
+    timeout_s: float = 0.5
+    stall_s: float = 1.0
+    max_age_s: float = 0.25
+
+
+@dataclasses.dataclass
 class GazeConfig:
     """The eye tracker, the fixation-to-goal likelihood and its fusion (docs/model.md)."""
 
     #: "simulated": the simulated user's eyes on a simulated head; "recording": a Pupil Core
     #: recording (``recording``: its folder with world.mp4, world_timestamps.npy and
-    #: gaze_positions.csv) stands in for the head, its tags found in the real video.
+    #: gaze_positions.csv) stands in for the head, its tags found in the real video; "live": a
+    #: live tracker (``live``: Pupil Capture's address and surface) gives the gaze, taken to be in
+    #: the simulated head's world camera image (the simulated eyes are not used), and the trial
+    #: runs in real time.
     source: str = "simulated"
     recording: str = ""
+    live: LiveGazeConfig = dataclasses.field(default_factory=LiveGazeConfig)
     #: The recording's world camera [fx, fy, cx, cy] in pixels (from Pupil's calibration).
     recording_intrinsics: typing.List[float] = dataclasses.field(
         default_factory=lambda: [829.0, 800.0, 640.0, 360.0])
@@ -370,6 +395,10 @@ RANGES: typing.Dict[str, Range] = {
     "belief.floor": Range(0.0, 1.0, "", "a probability", hi_open=True),
     "belief.hazard_rate": Range(0.0, 10.0, "1/s"),
     "gaze.recording_intrinsics[]": Range(0.0, 1e5, "px", lo_open=True),
+    "gaze.live.port": Range(1, 65535, "", "a TCP port", integer=True),
+    "gaze.live.timeout_s": Range(0.0, 60.0, "s", lo_open=True),
+    "gaze.live.stall_s": Range(0.0, 60.0, "s", lo_open=True),
+    "gaze.live.max_age_s": Range(0.0, 60.0, "s", lo_open=True),
     # Rendering cost grows with the pixels; Pupil Core's world camera is at most 1920x1080.
     "gaze.width": Range(16, 4096, "px", integer=True),
     "gaze.height": Range(16, 4096, "px", integer=True),
@@ -642,6 +671,14 @@ def _check_gaze(gaze: GazeConfig, origin: Origin, fail: Fail) -> None:
         fail("gaze.renderer", problem)
     if gaze.source == GazeSourceKind.RECORDING and not gaze.recording:
         fail("gaze.recording", "a recording source needs the recording's folder")
+    if gaze.source == GazeSourceKind.LIVE:
+        live = gaze.live
+        if not re.fullmatch(r"[A-Za-z0-9.\-]+|\[[0-9A-Fa-f:]+\]", live.host):
+            fail("gaze.live.host", f"a host name or IP address, without tcp:// or a port "
+                 f"(that is gaze.live.port), got {live.host!r}")
+        if live.surface and not re.fullmatch(r"[^\s.]+( [^\s.]+)*", live.surface):
+            fail("gaze.live.surface", f"a surface name as Capture shows it (no dots, no "
+                 f"leading or trailing space), got {live.surface!r}")
     if len(gaze.recording_intrinsics) != 4:
         fail("gaze.recording_intrinsics", "needs four numbers [fx, fy, cx, cy]")
     known = {f.name for f in dataclasses.fields(GazeUserParams)}
@@ -724,6 +761,6 @@ def _check_joint(plant, instance, joint_name: str, q: typing.List[float], key: s
 
 
 __all__ = ["Scenario", "GoalConfig", "LayoutConfig", "RobotConfig", "UserConfig",
-           "ControllerConfig", "BeliefConfig", "GazeConfig", "ScenarioError", "load_scenario",
-           "validate_scenario", "Origin", "Overrides", "RANGES", "EYE_RANGES", "MODES", "CHOICES",
+           "ControllerConfig", "BeliefConfig", "GazeConfig", "LiveGazeConfig", "ScenarioError",
+           "load_scenario", "validate_scenario", "Origin", "Overrides", "RANGES", "EYE_RANGES", "MODES", "CHOICES",
            "MAX_DURATION", "MAX_SEED", "DEFAULT_SCENARIO", "DIAGRAMS_DIR"]

@@ -133,6 +133,12 @@ def run_trial(scenario: Scenario, condition: str = "teleop", meshcat: Meshcat | 
         return EventStatus.Succeeded()
 
     simulator.set_monitor(monitor)
+    live = trial.gaze.live if trial.gaze is not None else None
+    if live is not None and realtime_rate != 1.0:
+        # a live tracker's gaze arrives in wall-clock time: the simulation must keep pace
+        _log.info("gaze.source live: running in real time (realtime rate 1, not %g)",
+                  realtime_rate)
+        realtime_rate = 1.0
     simulator.set_target_realtime_rate(realtime_rate)
     if trial.visualizer is not None:
         trial.visualizer.StartRecording()
@@ -146,6 +152,8 @@ def run_trial(scenario: Scenario, condition: str = "teleop", meshcat: Meshcat | 
                 line.close()
             if trial.gaze is not None and trial.gaze.recorder is not None:
                 trial.gaze.recorder.close()
+            if live is not None:
+                live.client.close()          # its counts stay readable for the metrics
     if diff_ik_statuses:
         _log.info("differential IK could not follow the command at times (%s)",
                   ", ".join(f"{n}× {status}" for status, n in sorted(diff_ik_statuses.items())))
@@ -273,6 +281,22 @@ def _gaze_metrics(trial: TrialDiagram, context: Context, logs: dict) -> dict:
 
     metrics = {"gaze_rejected_frames": int(value(trial.gaze.rejected_frames)),
                "unknown_markers": int(value(trial.gaze.unknown_markers))}
+    live = trial.gaze.live
+    if live is not None:
+        # LiveGaze's counts at its last update, and its client's degradation by kind: stalls
+        # (a new handshake followed), handshakes unanswered, another clock taking over (a
+        # restarted Capture), messages that were not gaze, implausible times, oversize ones.
+        client = live.client
+        metrics.update({
+            "live_gaze_received": int(value(live.GetOutputPort("received_count"))),
+            "live_gaze_dropped": int(value(live.GetOutputPort("dropped_count"))),
+            "live_gaze_stalls": client.stall_count,
+            "live_gaze_handshake_timeouts": client.handshake_timeouts,
+            "live_gaze_connections": client.connection_count,
+            "live_gaze_clock_resets": client.clock_resets,
+            "live_gaze_garbage": client.garbage_count,
+            "live_gaze_bad_time": client.bad_time_count,
+            "live_gaze_oversize": client.oversize_count})
     if "gaze_label" in logs:  # the simulated eyes know what they looked at; a recording doesn't
         labels = logs["gaze_label"].data()[0]
         metrics["goal_fixation_share"] = fixation_goal_share(

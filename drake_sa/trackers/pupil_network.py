@@ -186,6 +186,57 @@ def decode_gaze(frames: Sequence[bytes]) -> GazeSample:
     return GazeSample(timestamp, norm_x, norm_y, confidence, topic)
 
 
+def surface_topic(surface: str) -> str:
+    """The topic Capture's Surface Tracker publishes a surface's gaze on."""
+    return f"surfaces.{surface}"
+
+
+def encode_surface_gaze(surface: str, samples: Sequence[GazeSample]) -> list[bytes]:
+    """The two frames Capture's Surface Tracker publishes for ``samples`` mapped onto
+    ``surface``: topic ``surfaces.NAME``, a msgpack map with the surface's ``name`` and its
+    ``gaze_on_surfaces`` (each norm_pos in the surface's normalised coordinates, origin
+    bottom-left; ``on_surf`` whether it lies on it), as Capture sends them."""
+    topic = surface_topic(surface)
+    payload = {
+        "topic": topic, "name": surface, "timestamp": float(samples[-1].timestamp) if samples
+        else 0.0,
+        "gaze_on_surfaces": [{
+            "topic": f"{s.topic}_on_surface", "norm_pos": [float(s.norm_x), float(s.norm_y)],
+            "confidence": float(s.confidence), "timestamp": float(s.timestamp),
+            "on_surf": bool(0.0 <= s.norm_x <= 1.0 and 0.0 <= s.norm_y <= 1.0)}
+            for s in samples],
+    }
+    return [topic.encode("utf-8"), msgpack.packb(payload, use_bin_type=True)]
+
+
+def decode_surface_gaze(frames: Sequence[bytes], surface: str) -> list[GazeSample]:
+    """The gaze samples on ``surface`` in a Surface Tracker message (its ``gaze_on_surfaces``,
+    in the surface's normalised coordinates), or :class:`BadGazeMessage`; a message about
+    another surface whose name starts alike (``table2`` for ``table``) gives none. Each gaze
+    entry follows :func:`decode_gaze`'s rules."""
+    if len(frames) != 2:
+        raise BadGazeMessage(f"{len(frames)} frames, expected 2 (topic, payload)")
+    try:
+        payload = msgpack.unpackb(bytes(frames[1]), raw=False, strict_map_key=False)
+    except Exception as error:  # noqa: BLE001 - msgpack raises many types; never let one out
+        raise BadGazeMessage(f"payload is not msgpack: {type(error).__name__}: {error}") from None
+    if not isinstance(payload, dict):
+        raise BadGazeMessage(f"payload is a {type(payload).__name__}, not a map")
+    if payload.get("name") != surface:
+        return []
+    entries = payload.get("gaze_on_surfaces")
+    if not isinstance(entries, list):
+        raise BadGazeMessage(f"gaze_on_surfaces is {entries!r}, not a list")
+    samples = []
+    for entry in entries:
+        if not isinstance(entry, dict):
+            raise BadGazeMessage(f"a gaze_on_surfaces entry is {entry!r}, not a map")
+        topic = str(entry.get("topic", surface_topic(surface)))
+        samples.append(decode_gaze([topic.encode("utf-8"),
+                                    msgpack.packb(entry, use_bin_type=True)]))
+    return samples
+
+
 def load_gaze_csv(path: str | Path, topic: str = DEFAULT_GAZE_TOPIC) -> list[GazeSample]:
     """The rows of a gaze file as samples, in file order.
 
@@ -242,10 +293,16 @@ class PupilGazeClient:
 
     def __init__(self, host: str = LOOPBACK, port: int = PUPIL_REMOTE_PORT,
                  topic: str = "gaze.", timeout_s: float = 0.5, stall_s: float = 1.0,
-                 rcvhwm: int = 10000, context: zmq.Context | None = None):
+                 rcvhwm: int = 10000, context: zmq.Context | None = None,
+                 surface: str | None = None):
         if not timeout_s > 0 or not stall_s > 0:
             raise ValueError(f"PupilGazeClient: timeout_s and stall_s must be positive, got "
                              f"{timeout_s} and {stall_s}")
+        #: With a surface, the gaze Capture's Surface Tracker maps onto it (``topic`` is then
+        #: ``surfaces.NAME``, and each message may carry several samples).
+        self.surface = surface or None
+        if self.surface is not None:
+            topic = surface_topic(self.surface)
         self.host, self.port, self.topic = str(host), int(port), str(topic)
         self.timeout_s, self.stall_s, self._rcvhwm = float(timeout_s), float(stall_s), int(rcvhwm)
         self._own_context = context is None
@@ -265,7 +322,7 @@ class PupilGazeClient:
         self.clock = GazeClock()
         #: Valid samples received; messages dropped (any reason) and by reason: not gaze, an
         #: implausible timestamp, over MAX_MESSAGE_BYTES; SUB connections made (the first one
-        #: included); handshakes that timed out.
+        #: included); handshakes that timed out (stall_count below: stalls).
         self.received_count = 0
         self.dropped_count = 0
         self.garbage_count = 0
@@ -273,6 +330,8 @@ class PupilGazeClient:
         self.oversize_count = 0
         self.connection_count = 0
         self.handshake_timeouts = 0
+        #: Times the stream stalled (no message for stall_s: a new handshake followed).
+        self.stall_count = 0
 
     # -- state ------------------------------------------------------------------------------
 
@@ -409,24 +468,27 @@ class PupilGazeClient:
                 break
             got_any = True
             try:
-                sample = decode_gaze(frames)
+                batch = ([decode_gaze(frames)] if self.surface is None
+                         else decode_surface_gaze(frames, self.surface))
             except BadGazeMessage as error:
                 first = bytes(frames[0])[:40] if frames else b""
                 self._drop("garbage", f"a message that is not gaze ({error}; first frame "
                            f"{first!r})")
                 continue
-            resets = self.clock.resets
-            why = self.clock.check(sample.timestamp, time.monotonic())
-            if why is not None:
-                self._drop("bad_time", f"a sample with an implausible timestamp ({why})")
-                continue
-            if self.clock.resets != resets:
-                _log.warning("pupil: the tracker's clock jumped to %.6f (a restarted Capture, or "
-                             "its clock set); following it from now on", sample.timestamp)
-                if out:  # one batch, one clock
-                    self._drop("bad_time", "samples of the old clock", count=len(out))
-                    out.clear()
-            out.append(sample)
+            for sample in batch:
+                resets = self.clock.resets
+                why = self.clock.check(sample.timestamp, time.monotonic())
+                if why is not None:
+                    self._drop("bad_time", f"a sample with an implausible timestamp ({why})")
+                    continue
+                if self.clock.resets != resets:
+                    _log.warning("pupil: the tracker's clock jumped to %.6f (a restarted "
+                                 "Capture, or its clock set); following it from now on",
+                                 sample.timestamp)
+                    if out:  # one batch, one clock
+                        self._drop("bad_time", "samples of the old clock", count=len(out))
+                        out.clear()
+                out.append(sample)
         now = time.monotonic()
         if got_any:
             self._last_message = now
@@ -436,6 +498,7 @@ class PupilGazeClient:
             return
         if stalled:
             self._close_sub()
+            self.stall_count += 1
             self._begin_outage(now, f"no gaze for {self.stall_s:.2f} s (tracker stalled or "
                                     "disconnected)")
 
