@@ -84,12 +84,15 @@ def test_a_trial_runs_on_live_gaze_from_the_stand_in_and_counts_its_degradation(
         def feed() -> None:        # once the trial's client has subscribed (nothing is lost)
             if capture.wait_for_subscriber(10.0):
                 capture.publish_raw([b"gaze.3d.0.", msgpack.packb([1, 2])])
-                capture.stream(samples, rate_hz=120.0)
+                capture.stream(samples, rate_hz=400.0)
         feeder = threading.Thread(target=feed, daemon=True)
         feeder.start()
+        # Limits far above the trial's length: a loaded machine that slows the trial (or the
+        # stand-in) must not turn the quiet after the 40 samples into a stall.
         path, _ = edited(tmp_path, "duration: 30.0\n",
                          f"gaze: {{source: live, localization: projected, live: {{host: "
-                         f"127.0.0.1, port: {capture.port}}}}}\nduration: 0.6\n")
+                         f"127.0.0.1, port: {capture.port}, timeout_s: 30, stall_s: 30}}}}\n"
+                         "duration: 0.6\n")
         scenario = load_scenario(path)
         logging.disable(logging.WARNING)
         try:
