@@ -111,7 +111,8 @@ REPAIR_KINDS = {
     "confidence_rescaled": "a remote tracker's 0-3 confidence divided by 3",
     "duplicate_rows_dropped": "an exact copy of an earlier row (every cell equal) dropped",
     "empty_duplicates_dropped": "a sample without gaze (or without an eye) that shares its "
-                                "timestamp with one that has it, dropped",
+                                "timestamp with another, dropped (the one with gaze is kept, "
+                                "if there is one)",
     "rows_sorted": "gaze or pupil rows out of time order, sorted by timestamp",
     "events_sorted": "events (with their states.csv rows) out of time order, sorted: the time "
                      "order agrees with states.csv's holding columns, the file's does not",
