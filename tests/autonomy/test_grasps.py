@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from drake_sa.autonomy.grasps import (
+    FINGER_BOXES_E,
     PALM_CLEARANCE,
     PALM_TO_EE,
     TOP_CLEARANCE,
-    FINGER_BOXES_E,
     WRIST_BOX_E,
     CrowdedLayout,
     ObjectGeometry,
