@@ -166,6 +166,19 @@ def _finite_float(payload: dict, key: str) -> float:
     return value
 
 
+def _payload_map(frames: Sequence[bytes]) -> dict:
+    """The msgpack map of a two-frame (topic, payload) message, or :class:`BadGazeMessage`."""
+    if len(frames) != 2:
+        raise BadGazeMessage(f"{len(frames)} frames, expected 2 (topic, payload)")
+    try:
+        payload = msgpack.unpackb(bytes(frames[1]), raw=False, strict_map_key=False)
+    except Exception as error:  # noqa: BLE001 - msgpack raises many types; never let one out
+        raise BadGazeMessage(f"payload is not msgpack: {type(error).__name__}: {error}") from None
+    if not isinstance(payload, dict):
+        raise BadGazeMessage(f"payload is a {type(payload).__name__}, not a map")
+    return payload
+
+
 def decode_gaze(frames: Sequence[bytes]) -> GazeSample:
     """The sample in a received message, or :class:`BadGazeMessage`.
 
@@ -175,18 +188,11 @@ def decode_gaze(frames: Sequence[bytes]) -> GazeSample:
     ``gaze_point_3d``). The topic is the first frame's. Whether the timestamp is plausible
     depends on the stream (:class:`GazeClock`).
     """
-    if len(frames) != 2:
-        raise BadGazeMessage(f"{len(frames)} frames, expected 2 (topic, payload)")
+    payload = _payload_map(frames)
     try:
         topic = bytes(frames[0]).decode("utf-8")
     except UnicodeDecodeError as error:
         raise BadGazeMessage(f"topic is not UTF-8: {error}") from None
-    try:
-        payload = msgpack.unpackb(bytes(frames[1]), raw=False, strict_map_key=False)
-    except Exception as error:  # noqa: BLE001 - msgpack raises many types; never let one out
-        raise BadGazeMessage(f"payload is not msgpack: {type(error).__name__}: {error}") from None
-    if not isinstance(payload, dict):
-        raise BadGazeMessage(f"payload is a {type(payload).__name__}, not a map")
     timestamp = _finite_float(payload, "timestamp")
     confidence = _finite_float(payload, "confidence")
     if not 0.0 <= confidence <= 1.0:
@@ -228,14 +234,7 @@ def decode_surface_gaze(frames: Sequence[bytes], surface: str) -> list[GazeSampl
     in the surface's normalised coordinates), or :class:`BadGazeMessage`; a message about
     another surface whose name starts alike (``table2`` for ``table``) gives none. Each gaze
     entry follows :func:`decode_gaze`'s rules."""
-    if len(frames) != 2:
-        raise BadGazeMessage(f"{len(frames)} frames, expected 2 (topic, payload)")
-    try:
-        payload = msgpack.unpackb(bytes(frames[1]), raw=False, strict_map_key=False)
-    except Exception as error:  # noqa: BLE001 - msgpack raises many types; never let one out
-        raise BadGazeMessage(f"payload is not msgpack: {type(error).__name__}: {error}") from None
-    if not isinstance(payload, dict):
-        raise BadGazeMessage(f"payload is a {type(payload).__name__}, not a map")
+    payload = _payload_map(frames)
     if payload.get("name") != surface:
         return []
     entries = payload.get("gaze_on_surfaces")
