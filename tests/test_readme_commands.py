@@ -300,6 +300,9 @@ COMMANDS: dict[str, Run | Check] = {
         "DIR is a --episode-out folder; writing one takes a shared_gaze trial with rendering "
         "(38 s here), so a hand-written image-px episode in the same format stands in",
         _check_replay, as_run="drake-sa replay {px_episode}"),
+    "scripts/simulate --condition teleop --seed 5": Check(
+        "a 7 s trial; its first 4 s, which hold what it measures, run in "
+        "tests/sim/test_servo_reference.py"),
     "scripts/simulate --user meshcat --condition shared --realtime 1 --duration 120": Check(
         "a live trial a person drives from the browser, at real time: up to 120 s"),
     # --- The study -------------------------------------------------------------------------

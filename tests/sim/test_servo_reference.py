@@ -21,6 +21,7 @@ from drake_sa.sim.systems.servo_reference import (
     ramp_acceleration,
     ramp_at,
     reference_velocity,
+    servo_acceleration,
     speed_limited,
     stopping_point,
 )
@@ -260,6 +261,53 @@ def test_the_reference_gives_its_acceleration_for_the_feed_forward():
     ref.desired(0.5)
     np.testing.assert_allclose(ref.dut.GetOutputPort("desired_acceleration").Eval(ref.context),
                                [0.0, 0.0], atol=1e-6)
+
+
+def test_where_the_speed_limit_clips_the_servo_is_fed_no_acceleration():
+    q = np.array([0.5, 0.5])
+    a = np.array([6.0, -8.0])
+    # Joint 1 0.05 rad behind at 0.95 of its limit: clipped, its servo drives toward the bound,
+    # a constant speed; joint 2, on its reference, keeps the reference's acceleration.
+    x = np.array([0.55, 0.5, 0.95 * 0.6, 0.1])
+    limited = speed_limited(x, q, KP, KD, V_MAX)
+    np.testing.assert_array_equal(servo_acceleration(a, x, limited), [0.0, -8.0])
+    # Nothing clipped: the reference's acceleration as it is.
+    x = np.array([0.501, 0.499, 0.3, -0.3])
+    np.testing.assert_array_equal(servo_acceleration(a, x, speed_limited(x, q, KP, KD, V_MAX)),
+                                  a)
+
+
+def test_an_arm_held_behind_the_reference_is_not_pushed_on_by_its_acceleration():
+    q0 = np.array([1.0, 2.0])
+    ref = Reference(q0)
+    for k in range(1, 4):  # differential IK at its cap from rest: the reference speeds up
+        ref.tick(q0 + V_REF * PERIOD * k)
+    acceleration = ref.dut.GetOutputPort("desired_acceleration")
+    # The arm held where it started, late in the third period: the reference is 16 mrad ahead
+    # of it, the servo is given the bound, and nothing is fed forward.
+    np.testing.assert_allclose(implied_speed(ref.desired(0.9), q0), V_REF)
+    np.testing.assert_array_equal(acceleration.Eval(ref.context), [0.0, 0.0])
+    # The arm nearer the reference: the servo follows it, at its acceleration (as hard as
+    # allowed).
+    ref.set(robot_state=ref.desired(0.9))
+    np.testing.assert_allclose(acceleration.Eval(ref.context), A_MAX)
+
+
+def test_teleop_seed_5_keeps_joint_1_within_its_speed_limit():
+    """The default scenario's teleop trial of seed 5: diff IK's joint 1 at its cap, the arm held
+    at the servo's bound while the reference ran ahead, then the reference's acceleration fed
+    forward on top took joint 1 to 1.006× its limit at t = 3.9 s (one violation). Only the
+    first 4 s, which hold that moment."""
+    logging.disable(logging.WARNING)
+    try:
+        from drake_sa.sim.trial import run_trial
+
+        scenario = load_scenario(overrides={"seed": ("--seed", 5), "duration": ("--duration", 4.0)})
+        metrics = run_trial(scenario, "teleop").metrics
+    finally:
+        logging.disable(logging.NOTSET)
+    assert metrics["joint_speed_violations"] == [0] * 7
+    assert max(metrics["max_joint_speed_ratio"]) <= 0.95
 
 
 def test_a_joint_held_still_keeps_the_limit_as_its_servo_bound():

@@ -81,6 +81,22 @@ def speed_limited(x_desired: np.ndarray, q: np.ndarray, kp: np.ndarray, kd: np.n
     return np.concatenate([q_d, v_d])
 
 
+def servo_acceleration(acceleration: np.ndarray, x_desired: np.ndarray,
+                       x_limited: np.ndarray) -> np.ndarray:
+    """The acceleration to feed forward with the desired state the servo is given.
+
+    Where :func:`speed_limited` clipped a joint's desired state (``x_desired`` to
+    ``x_limited``), the servo drives that joint toward the bound, a constant speed, and not
+    along the reference; its acceleration there is zero. Fed forward all the same, the
+    reference's acceleration pushes the joint past the bound: the reference runs ahead of an
+    arm held at the bound, and speeding up again it took joint 1 to 1.006× its limit (teleop,
+    seed 5).
+    """
+    n = np.asarray(acceleration).size
+    clipped = (x_limited[:n] != x_desired[:n]) | (x_limited[n:] != x_desired[n:])
+    return np.where(clipped, 0.0, acceleration)
+
+
 def pushed(external_torque: np.ndarray, kd: np.ndarray, v_max: np.ndarray,
            moved: np.ndarray) -> bool:
     """Whether an external torque pushes one of the ``moved`` joints hard enough to count as
@@ -107,7 +123,8 @@ class ServoReference(LeafSystem):
     measured arm, so that the servo is never asked for more than ``v_ref`` either: the rest up
     to ``v_max`` (5% of the limits with differential IK's cap at 0.95) is headroom for what the
     arm does beyond the speed its PD drives toward. With the reference's acceleration fed
-    forward (``desired_acceleration``, through the plant's inverse dynamics), that excess was at
+    forward (``desired_acceleration``, through the plant's inverse dynamics; none for a joint
+    :func:`speed_limited` clips, :func:`servo_acceleration`), that excess was at
     most 1.0% of a limit away from contact over 40 s of the soak (seed 0; 0.6% on joints 1 to
     4). With gravity alone fed forward it was up to 10.3% (joint 1) and 11.5% (joints 4 and 5)
     over 300 s (seeds 0 and 1): the other joints' accelerations reach a joint through the
@@ -144,8 +161,9 @@ class ServoReference(LeafSystem):
     contact on the arm (what the JACO's joint torque sensors measure beyond the arm's own
     dynamics; the plant's, a step old); ``stop`` (1) stops the arm once > 0.5 (the
     JointLimitMonitor's ``stopped``); ``desired_state`` (2n) is the plant's desired state input;
-    ``desired_acceleration`` (n) the reference's acceleration over the current period, for the
-    servo's inverse-dynamics feed-forward.
+    ``desired_acceleration`` (n) the reference's acceleration over the current period (zero
+    for the joints whose desired state is clipped), for the servo's inverse-dynamics
+    feed-forward.
     The reference's periods start every ``period`` from t = 0.
     """
 
@@ -267,7 +285,9 @@ class ServoReference(LeafSystem):
         state.set_value(self._start, np.concatenate([q1, v1, u, [context.get_time(), stopped],
                                                      rest]))
 
-    def _calc_desired_state(self, context: Context, output: BasicVector) -> None:
+    def _reference_now(self, context: Context) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The reference's state [q, v] and acceleration now, and that state speed-limited
+        against the measured arm (what the servo is given)."""
         start = self._read(context)
         v1 = self._end_velocity(context, start, self._q_commanded.Eval(context))
         x = ramp_at(start["q"], start["v"], v1, (context.get_time() - start["t"]) / self._period,
@@ -276,10 +296,13 @@ class ServoReference(LeafSystem):
         # a step in the bound would brake the arm harder than its acceleration limits.
         bound = np.minimum(np.maximum(self._caps(context)[1], np.abs(x[self._n:])),
                            self._v_servo)
-        output.SetFromVector(speed_limited(x, self._robot_state.Eval(context)[:self._n],
-                                           self._kp, self._kd, bound))
+        limited = speed_limited(x, self._robot_state.Eval(context)[:self._n], self._kp,
+                                self._kd, bound)
+        return x, ramp_acceleration(start["v"], v1, self._period), limited
+
+    def _calc_desired_state(self, context: Context, output: BasicVector) -> None:
+        output.SetFromVector(self._reference_now(context)[2])
 
     def _calc_desired_acceleration(self, context: Context, output: BasicVector) -> None:
-        start = self._read(context)
-        v1 = self._end_velocity(context, start, self._q_commanded.Eval(context))
-        output.SetFromVector(ramp_acceleration(start["v"], v1, self._period))
+        x, acceleration, limited = self._reference_now(context)
+        output.SetFromVector(servo_acceleration(acceleration, x, limited))
