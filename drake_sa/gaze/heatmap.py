@@ -19,6 +19,7 @@ import cv2
 import numpy as np
 
 from drake_sa.common.confidence import DEFAULT_MIN_CONFIDENCE
+from drake_sa.common.text import outlined_text, text_size
 
 #: Below this field value the image is left exactly as it was; the colour fades in over
 #: [OVERLAY_THRESHOLD, 2·OVERLAY_THRESHOLD] so blobs have no hard rim.
@@ -182,22 +183,37 @@ def draw_gaze(frame: np.ndarray, gaze_xy: np.ndarray, confidence: float,
     return frame
 
 
+def label_positions(centres: np.ndarray, visible: np.ndarray, true_goal: int | None = None,
+                    goal_xy: np.ndarray | None = None) -> np.ndarray:
+    """Where each object's label goes (G, 2), NaN for none: the visible objects' centres, and
+    the true goal at ``goal_xy`` (e.g. its projection through the camera's pose) when it is
+    not visible itself: hidden behind the arm, it keeps its ring and label."""
+    centres = np.asarray(centres, dtype=float).reshape(-1, 2)
+    shown = np.asarray(visible, dtype=float).reshape(-1) > 0.5
+    positions = np.where(shown[:, None], centres, np.nan)
+    if true_goal is not None and goal_xy is not None and not shown[true_goal]:
+        positions[true_goal] = np.asarray(goal_xy, dtype=float).reshape(-1)[:2]
+    return positions
+
+
 def draw_labels(frame: np.ndarray, centres: np.ndarray, visible: np.ndarray,
                 probabilities: np.ndarray, names: Sequence[str] | None = None,
-                font_scale: float = 0.45, true_goal: int | None = None) -> np.ndarray:
+                font_scale: float = 0.45, true_goal: int | None = None,
+                goal_xy: np.ndarray | None = None) -> np.ndarray:
     """Writes "name 0.62" beside each visible object's centre on ``frame`` (RGB) in place.
 
     A small dot marks the centre; the text (white on a black outline) sits above-right of it.
-    The user's true goal (index ``true_goal``) gets a yellow ring and "(goal)" after its name.
-    Objects that are not visible or have no finite centre get nothing; a NaN probability is
-    written as "nan". ``names`` default to the indices.
+    The user's true goal (index ``true_goal``) gets a yellow ring and "(goal)" after its name;
+    when it is not visible (the arm in front of its markers) it keeps both at ``goal_xy``
+    where given (:func:`label_positions`). Other objects that are not visible or have no
+    finite centre get nothing; a NaN probability is written as "nan". ``names`` default to
+    the indices.
     """
-    centres = np.asarray(centres, dtype=float).reshape(-1, 2)
-    visible = np.asarray(visible, dtype=float).reshape(-1)
+    positions = label_positions(centres, visible, true_goal, goal_xy)
     p = np.asarray(probabilities, dtype=float).reshape(-1)
-    names = [str(i) for i in range(len(centres))] if names is None else list(names)
-    for i, c in enumerate(centres):
-        if not visible[i] > 0.5 or not _inside(c, frame, 0):
+    names = [str(i) for i in range(len(positions))] if names is None else list(names)
+    for i, c in enumerate(positions):
+        if not _inside(c, frame, 0):
             continue
         x, y = _point(c)
         cv2.circle(frame, (x, y), 3, OUTLINE_COLOR, -1, cv2.LINE_AA)
@@ -207,9 +223,7 @@ def draw_labels(frame: np.ndarray, centres: np.ndarray, visible: np.ndarray,
             for colour, thickness in ((OUTLINE_COLOR, 4), (GOAL_COLOR, 2)):
                 cv2.circle(frame, (x, y), 18, colour, thickness, cv2.LINE_AA)
             text = f"{names[i]} (goal) {p[i]:.2f}"
-        for colour, thickness in ((OUTLINE_COLOR, 3), (LABEL_COLOR, 1)):
-            cv2.putText(frame, text, (x + 6, y - 6), cv2.FONT_HERSHEY_SIMPLEX, font_scale,
-                        colour, thickness, cv2.LINE_AA)
+        _outlined_text(frame, text, (x + 6, y - 6), font_scale)
     return frame
 
 
@@ -232,23 +246,25 @@ def draw_colour_scale(frame: np.ndarray, title: str, colormap: int = cv2.COLORMA
     font = 0.4 * scale
     for value, y in ((1.0, y0), (0.5, (y0 + y1) // 2), (0.0, y1)):
         _outlined_text(frame, f"{value:g}", (x1 + 4, y + 4), font)
-    (tw, _), _ = cv2.getTextSize(title, cv2.FONT_HERSHEY_SIMPLEX, font, 1)
-    _outlined_text(frame, title, (min(x0, w - tw - 4), y0 - int(10 * scale)), font)
+    # The title ends 4 px inside the right edge; one too long for the frame is drawn smaller.
+    while font > 0.25 and text_size(title, font)[0] > w - 8:
+        font -= 0.05
+    _outlined_text(frame, title, (max(min(x0, w - text_size(title, font)[0] - 4), 4),
+                                  y0 - int(10 * scale)), font)
     return frame
 
 
 def draw_caption(frame: np.ndarray, text: str, font_scale: float | None = None) -> np.ndarray:
     """``text`` in the top-left corner of ``frame`` (RGB), white on a black outline, in place."""
     scale = font_scale or 0.55 * max(min(frame.shape[:2]) / 480.0, 0.5)
-    (_, th), _ = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)
-    _outlined_text(frame, text, (8, 8 + th), scale)
+    _outlined_text(frame, text, (8, 8 + text_size(text, scale)[1]), scale)
     return frame
 
 
 def _outlined_text(frame: np.ndarray, text: str, origin: tuple[int, int], scale: float) -> None:
-    for colour, thickness in ((OUTLINE_COLOR, 3), (LABEL_COLOR, 1)):
-        cv2.putText(frame, text, origin, cv2.FONT_HERSHEY_SIMPLEX, scale, colour, thickness,
-                    cv2.LINE_AA)
+    """White text with a black border exactly around its glyphs (one copy, not an offset
+    thicker one: :mod:`drake_sa.common.text`)."""
+    outlined_text(frame, text, origin, scale, LABEL_COLOR, OUTLINE_COLOR)
 
 
 def render_gaze_overlay(rgb: np.ndarray, gaze_point: np.ndarray, centres: np.ndarray,
@@ -256,8 +272,8 @@ def render_gaze_overlay(rgb: np.ndarray, gaze_point: np.ndarray, centres: np.nda
                         names: Sequence[str] | None = None, alpha: float = 0.5,
                         min_confidence: float = DEFAULT_MIN_CONFIDENCE,
                         labels: bool = True, true_goal: int | None = None,
-                        caption: str | None = None, scale_title: str | None = None
-                        ) -> np.ndarray:
+                        caption: str | None = None, scale_title: str | None = None,
+                        goal_xy: np.ndarray | None = None) -> np.ndarray:
     """One annotated frame (H, W, 3) uint8 RGB: heat map, then the gaze marker, then labels.
 
     The labels go last, on top: the gaze usually rests on the object whose label it would
@@ -265,8 +281,9 @@ def render_gaze_overlay(rgb: np.ndarray, gaze_point: np.ndarray, centres: np.nda
     (e.g. the time and which belief is shown) goes top left, and ``scale_title`` names the
     colour scale drawn at the right edge (no scale when None).
 
-    ``gaze_point`` is the port's [x_px, y_px, confidence, t]; the rest as in
-    :func:`goal_probability_heatmap` and :func:`draw_labels`.
+    ``gaze_point`` is the port's [x_px, y_px, confidence, t]; the rest (``goal_xy``: where the
+    true goal is when its markers are hidden) as in :func:`goal_probability_heatmap` and
+    :func:`draw_labels`.
     """
     rgb = np.asarray(rgb)
     field = goal_probability_heatmap(rgb.shape[:2], centres, visible, probabilities, sigma_px)
@@ -274,7 +291,8 @@ def render_gaze_overlay(rgb: np.ndarray, gaze_point: np.ndarray, centres: np.nda
     gaze = np.asarray(gaze_point, dtype=float).reshape(-1)
     draw_gaze(frame, gaze[:2], gaze[2], min_confidence)
     if labels:
-        draw_labels(frame, centres, visible, probabilities, names, true_goal=true_goal)
+        draw_labels(frame, centres, visible, probabilities, names, true_goal=true_goal,
+                    goal_xy=goal_xy)
     if scale_title is not None:
         draw_colour_scale(frame, scale_title, alpha=alpha)
     if caption is not None:

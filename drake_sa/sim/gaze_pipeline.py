@@ -170,8 +170,12 @@ def add_gaze_pipeline(builder: DiagramBuilder, scenario: Scenario, station: Stat
             video_path, 1.0 / period, source.width, source.height, names, likelihood.sigma_px,
             # Half a frame late, so each frame shows the camera sample of its own instant.
             offset=0.5 * period, true_goal=true_goal,
-            belief_name=f"gaze belief p(goal | gaze), {gaze.filter}"))
+            belief_name=f"gaze belief p(goal | gaze), {gaze.filter}",
+            # The goal's ring and label stay on while the arm hides its marker.
+            goal_marker_W=p_W_markers[true_goal], K=K))
         builder.Connect(source.image, recorder.GetInputPort("image"))
+        for port in ("X_WC", "camera_pose_valid"):
+            builder.Connect(localizer.GetOutputPort(port), recorder.GetInputPort(port))
         builder.Connect(source.gaze_point, recorder.GetInputPort("gaze_point"))
         for port in ("object_centres", "object_visible"):
             builder.Connect(localizer.GetOutputPort(port), recorder.GetInputPort(port))

@@ -433,6 +433,94 @@ def test_a_frame_says_when_what_and_which_is_the_goal():
     assert yellow_near(CENTRES[0]) and not yellow_near(CENTRES[2])
 
 
+LONG_TITLE = "gaze belief p(goal | gaze), attention"
+
+
+def _dark_and_light_columns(frame, rows):
+    """The columns of ``rows`` with outline (near black) and with text (near white) pixels."""
+    band = frame[rows].astype(int)
+    dark = np.flatnonzero(np.any(np.all(band < 40, axis=2), axis=0))
+    light = np.flatnonzero(np.any(np.all(band > 215, axis=2), axis=0))
+    return dark, light
+
+
+def test_the_caption_is_one_title_its_outline_around_its_letters():
+    # Drawn as the text at thickness 3 under it at 1, the outline ran 10 px (a letter) past
+    # the text's end on a 1280x720 frame: an offset dark copy ("attentionn").
+    frame = render_gaze_overlay(_grey((720, 1280)), [np.nan] * 4, CENTRES, [0, 0, 0],
+                                [0.2, 0.7, 0.1], 16.0, caption=f"t =   1.00 s   {LONG_TITLE}")
+    dark, light = _dark_and_light_columns(frame, slice(0, 40))
+    assert light.size and dark.size
+    assert light.min() - 2 <= dark.min() and dark.max() <= light.max() + 2, \
+        (dark.min(), dark.max(), light.min(), light.max())
+
+
+@pytest.mark.parametrize("shape", [(720, 1280), (480, 640)])
+def test_the_colour_scale_title_is_whole_inside_the_frame(shape):
+    from drake_sa.common.text import text_size
+
+    frame = render_gaze_overlay(_grey(shape), [np.nan] * 4, CENTRES, [0, 0, 0],
+                                [0.2, 0.7, 0.1], 16.0, scale_title=LONG_TITLE)
+    h, w = shape
+    y0 = int(0.2 * h)  # the bar's top: the title sits just above it
+    dark, light = _dark_and_light_columns(frame, slice(y0 - 30, y0 - 2))
+    # The text and its outline end inside the right edge (the offset dark copy ran into it and
+    # was cut there), and the text is as wide as the whole title at the size it was drawn
+    # (the largest that fits, 0.6 here at 1280 wide).
+    assert light.max() <= w - 4 and dark.max() <= w - 3, (light.max(), dark.max())
+    scale = max(min(h, w) / 480.0, 0.5) * 0.4
+    while text_size(LONG_TITLE, scale)[0] > w - 8:
+        scale -= 0.05
+    assert light.max() - light.min() >= text_size(LONG_TITLE, scale)[0] - 4
+
+
+def _yellow_near(frame, centre, radius=20):
+    x, y = int(centre[0]), int(centre[1])
+    patch = frame[max(y - radius, 0):y + radius + 1, max(x - radius, 0):x + radius + 1]
+    patch = patch.astype(int)
+    return np.any((patch[..., 0] > 200) & (patch[..., 1] > 180) & (patch[..., 2] < 80))
+
+
+def test_a_hidden_goal_keeps_its_ring_and_label_where_it_projects():
+    # The mug's markers hidden (the arm in front): not visible, no centre from its markers.
+    centres = CENTRES.copy()
+    centres[0] = np.nan
+    hidden = render_gaze_overlay(_grey(), [np.nan] * 4, centres, [0, 1, 1], [0.2, 0.7, 0.1],
+                                 16.0, names=["mug", "bowl", "can"], true_goal=0)
+    kept = render_gaze_overlay(_grey(), [np.nan] * 4, centres, [0, 1, 1], [0.2, 0.7, 0.1],
+                               16.0, names=["mug", "bowl", "can"], true_goal=0,
+                               goal_xy=CENTRES[0])
+    assert not _yellow_near(hidden, CENTRES[0]) and _yellow_near(kept, CENTRES[0])
+    # And its label, "mug (goal) 0.20", above-right of it: white text over the grey.
+    x, y = CENTRES[0].astype(int)
+    assert np.any(np.all(kept[y - 20:y - 4, x + 6:x + 80] > 215, axis=2))
+    # A visible goal stays at its own centre, whatever the projection says.
+    shown = render_gaze_overlay(_grey(), [np.nan] * 4, CENTRES, [1, 1, 1], [0.2, 0.7, 0.1],
+                                16.0, true_goal=0, goal_xy=[150.0, 110.0])
+    assert _yellow_near(shown, CENTRES[0]) and not _yellow_near(shown, [150, 110], 10)
+
+
+def test_the_recorder_rings_a_hidden_goal_at_its_markers_projection(tmp_path):
+    K = np.array([[100.0, 0.0, 80.0], [0.0, 100.0, 60.0], [0.0, 0.0, 1.0]])
+    # The camera at the origin looking along +z: a marker at (0.3, 0.1, 1) m is at pixel
+    # (80 + 30, 60 + 10) = (110, 70).
+    dut = GazeHeatmapRecorder(tmp_path / "v.avi", FPS, W, H, ["mug", "bowl", "can"], 16.0,
+                              true_goal=1, goal_marker_W=np.array([0.3, 0.1, 1.0]), K=K)
+    context = dut.CreateDefaultContext()
+    image = ImageRgba8U(W, H)
+    image.mutable_data[:] = [128, 128, 128, 255]
+    dut.GetInputPort("image").FixValue(context, image)
+    dut.GetInputPort("gaze_point").FixValue(context, [np.nan] * 4)
+    dut.GetInputPort("object_centres").FixValue(context, np.full(6, np.nan))
+    dut.GetInputPort("object_visible").FixValue(context, np.zeros(3))  # all hidden
+    dut.GetInputPort("gaze_distribution").FixValue(context, [0.2, 0.7, 0.1])
+    dut.GetInputPort("X_WC").FixValue(context, RigidTransform())
+    valid = dut.GetInputPort("camera_pose_valid").FixValue(context, [1.0])
+    assert _yellow_near(dut.render(context), [110, 70])
+    valid.GetMutableData().set_value([0.0])  # no pose yet: nowhere to put it
+    assert not _yellow_near(dut.render(context), [110, 70])
+
+
 def test_an_mp4_is_h264_or_falls_back_to_vp9_webm(tmp_path):
     from drake_sa.sim.systems.gaze_heatmap_recorder import open_video_writer
 

@@ -11,11 +11,13 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from pydrake.common.value import Value
+from pydrake.common.value import AbstractValue, Value
+from pydrake.math import RigidTransform
 from pydrake.systems.framework import Context, EventStatus, LeafSystem
 from pydrake.systems.sensors import ImageRgba8U
 
 from drake_sa.common.confidence import DEFAULT_MIN_CONFIDENCE
+from drake_sa.gaze.fiducials import in_view, project_points
 from drake_sa.gaze.heatmap import render_gaze_overlay
 
 _log = logging.getLogger(__name__)
@@ -73,7 +75,10 @@ class GazeHeatmapRecorder(LeafSystem):
     labelled "name p" (the ``true_goal`` ringed and marked "(goal)"), the gaze marker (green
     crosshair; a grey ring when the confidence is below ``min_confidence``; nothing when there
     is no gaze), the colour scale titled ``belief_name`` and, top left, the time and
-    ``belief_name``.
+    ``belief_name``. Given the goal's marker in the world (``goal_marker_W``) and the camera's
+    intrinsics ``K``, the goal keeps its ring and label while its marker is hidden (the arm in
+    front of it): at the marker's projection through the estimated camera pose (inputs
+    ``X_WC`` and ``camera_pose_valid``, the FiducialLocalizer's), while that is in view.
 
     .. pydrake_system::
 
@@ -84,6 +89,8 @@ class GazeHeatmapRecorder(LeafSystem):
         - object_centres
         - object_visible
         - gaze_distribution
+        - X_WC (optional)
+        - camera_pose_valid (optional)
 
     ``image`` is an ImageRgba8U of ``width`` × ``height``; ``gaze_point`` (4) is [x_px, y_px,
     confidence, t] (NaN pixels = no gaze); ``object_centres`` (2G) is [x0, y0, x1, y1, ...]
@@ -115,7 +122,8 @@ class GazeHeatmapRecorder(LeafSystem):
                  goal_names: Sequence[str], sigma_px: float, *, alpha: float = 0.5,
                  min_confidence: float = DEFAULT_MIN_CONFIDENCE, labels: bool = True,
                  offset: float = 0.0, true_goal: int | None = None,
-                 belief_name: str = "p(goal | gaze)"):
+                 belief_name: str = "p(goal | gaze)", goal_marker_W: np.ndarray | None = None,
+                 K: np.ndarray | None = None):
         super().__init__()
         self._path = Path(path)
         if self._path.suffix.lower() not in CODECS:
@@ -148,6 +156,15 @@ class GazeHeatmapRecorder(LeafSystem):
         self._object_centres_input = self.DeclareVectorInputPort("object_centres", 2 * G)
         self._object_visible_input = self.DeclareVectorInputPort("object_visible", G)
         self._gaze_distribution_input = self.DeclareVectorInputPort("gaze_distribution", G)
+        self._goal_marker_W = None
+        if goal_marker_W is not None:
+            if K is None or true_goal is None:
+                raise ValueError("GazeHeatmapRecorder: goal_marker_W needs K and true_goal")
+            self._goal_marker_W = np.asarray(goal_marker_W, dtype=float).reshape(1, 3)
+            self._K = np.asarray(K, dtype=float)
+            self._X_WC_input = self.DeclareAbstractInputPort(
+                "X_WC", AbstractValue.Make(RigidTransform()))
+            self._pose_valid_input = self.DeclareVectorInputPort("camera_pose_valid", 1)
         self.DeclarePeriodicPublishEvent(1.0 / self._fps, float(offset), self._write_frame)
 
     @property
@@ -179,7 +196,16 @@ class GazeHeatmapRecorder(LeafSystem):
             names=self._names, alpha=self._alpha, min_confidence=self._min_confidence,
             labels=self._labels, true_goal=self._true_goal,
             caption=f"t = {context.get_time():6.2f} s   {self._belief_name}",
-            scale_title=self._belief_name)
+            scale_title=self._belief_name, goal_xy=self._goal_xy(context))
+
+    def _goal_xy(self, context: Context) -> np.ndarray | None:
+        """The goal marker's pixel through the estimated camera pose; None without a pose or
+        out of view."""
+        if self._goal_marker_W is None or not self._pose_valid_input.Eval(context)[0] > 0.5:
+            return None
+        X_WC = self._X_WC_input.Eval(context).GetAsMatrix4()
+        xy = project_points(X_WC, self._K, self._goal_marker_W)
+        return xy[0] if in_view(xy, self._width, self._height)[0] else None
 
     def _write_frame(self, context: Context) -> EventStatus:
         t = context.get_time()
