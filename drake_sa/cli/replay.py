@@ -266,6 +266,38 @@ def _print_over_time(report: dict, names: list[str]) -> None:
           f"{'':>5}  {_fmt(c['accuracy'], 5)}")
 
 
+def replay_colors(names: list[str]) -> dict:
+    """The replay plots' colours, none a study condition's: the gaze models the spare entries
+    of the cycle, the baselines :data:`~drake_sa.evaluation.plots.BASELINE_COLORS`, chance and
+    "perfect" the reference grey. Before, the series took the cycle by index, so the first
+    model was drawn in teleop's blue and chance in a condition's colour."""
+    from drake_sa.evaluation import plots
+    from drake_sa.evaluation.replay import BASELINES
+    from drake_sa.sim.conditions import CONDITIONS
+
+    spare = plots.COLORS[len(CONDITIONS):]
+    colors, models = {}, 0
+    for name in names:
+        if name in ("chance", "perfect"):
+            colors[name] = plots.REFERENCE_COLOR
+        elif name in BASELINES:
+            colors[name] = plots.BASELINE_COLORS[BASELINES.index(name) % len(plots.BASELINE_COLORS)]
+        else:
+            colors[name] = spare[models % len(spare)]
+            models += 1
+    return colors
+
+
+def _ordered_colors(names: list[str]) -> dict:
+    """An ordered series (leads, quarters) dark to light, "perfect" the reference grey."""
+    from drake_sa.evaluation import plots
+
+    ordered = [n for n in names if n != "perfect"]
+    colors = dict(zip(ordered, plots.sequential_colors(len(ordered))))
+    colors["perfect"] = plots.REFERENCE_COLOR
+    return colors
+
+
 def _plots(folder: Path, report: dict, model: str) -> None:
     from drake_sa.evaluation.plots import errorbar_chart
     folder.mkdir(parents=True, exist_ok=True)
@@ -281,7 +313,7 @@ def _plots(folder: Path, report: dict, model: str) -> None:
     series["chance"] = (chance, chance, chance)
     errorbar_chart(leads, series, title="Goal accuracy before the event (95% over participants)",
                    xlabel="lead before the event [s]", ylabel="accuracy",
-                   path=folder / "accuracy_vs_lead.png")
+                   colors=replay_colors(list(series)), path=folder / "accuracy_vs_lead.png")
     # one x for every series: each lead's accuracy per bin, at the bin centres
     diagonal = np.linspace(0.05, 0.95, 10)
     rel = {}
@@ -291,7 +323,8 @@ def _plots(folder: Path, report: dict, model: str) -> None:
     rel["perfect"] = (diagonal, diagonal, diagonal)
     errorbar_chart(diagonal, rel, title=f"Reliability of {model}: accuracy per top-probability bin",
                    xlabel="top probability (bin centre)", ylabel="accuracy",
-                   zero_line=False, path=folder / "reliability.png")
+                   zero_line=False, colors=_ordered_colors(list(rel)),
+                   path=folder / "reliability.png")
     if "over_time" not in report["models"][model]:
         return
     over_time = report["models"][model]["over_time"]
@@ -303,7 +336,8 @@ def _plots(folder: Path, report: dict, model: str) -> None:
     rel["perfect"] = (diagonal, diagonal, diagonal)
     errorbar_chart(diagonal, rel, title=f"Reliability of {model} over time, by quarter of the "
                    "interval", xlabel="top probability (bin centre)", ylabel="accuracy",
-                   zero_line=False, path=folder / "reliability_over_time.png")
+                   zero_line=False, colors=_ordered_colors(list(rel)),
+                   path=folder / "reliability_over_time.png")
 
 
 def run(args: argparse.Namespace) -> int:

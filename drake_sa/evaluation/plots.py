@@ -38,6 +38,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from drake_sa.common.text import FONT  # the one font of figures, videos and the legend
+
 #: A BGR colour.
 Color = tuple[int, int, int]
 #: The series colour cycle (BGR): distinct hues, none grey, so a series is identifiable by
@@ -53,6 +55,12 @@ COLORS: tuple[Color, ...] = (
     (34, 189, 188),   # olive
     (207, 190, 23),   # cyan
 )
+#: Series that are no study condition keep off the conditions' colours (the first
+#: len(CONDITIONS) of :data:`COLORS`, :func:`drake_sa.study.report.condition_color`): a
+#: baseline model takes one of these (teal, black), a reference (chance, perfect calibration)
+#: :data:`REFERENCE_COLOR`, and an ordered series (leads) :func:`sequential_colors`.
+BASELINE_COLORS: tuple[Color, ...] = ((128, 128, 0), (0, 0, 0))
+REFERENCE_COLOR: Color = (100, 100, 100)
 #: Background, text/frame, and muted (notes, zero line, legend border) colours (BGR).
 BACKGROUND = (255, 255, 255)
 DARK = (30, 30, 30)
@@ -62,7 +70,6 @@ BAND_ALPHA = 0.25
 #: The default image size, (width, height) in pixels.
 DEFAULT_SIZE = (800, 500)
 
-FONT = cv2.FONT_HERSHEY_SIMPLEX
 #: Data lines, markers and text are anti-aliased (cv2.LINE_AA); 1-px lines along a pixel row
 #: or column (frame, ticks, zero line, boxes) are drawn crisp, where anti-aliasing would only
 #: smear them over two rows at reduced contrast.
@@ -86,12 +93,23 @@ _MEDIAN_HALF_WIDTH = 0.25
 #: The difference chart's interval caps (half-width, pixels) and estimate dot radius.
 _DIFFERENCE_CAP = 8
 _DIFFERENCE_DOT = 5
+#: The weight of a series' colour over white in the dots of the pairs behind a summary.
+PAIR_WEIGHT = 0.4
 _GOLDEN = 0.6180339887498949
 
 
 def color_of(index: int) -> Color:
     """The BGR colour of series ``index`` (the :data:`COLORS` cycle repeats)."""
     return COLORS[index % len(COLORS)]
+
+
+def sequential_colors(count: int) -> list[Color]:
+    """``count`` colours of an ordered series, dark to light along viridis (its pale yellow end
+    left out, which does not show on white)."""
+    levels = np.linspace(0.0, 0.8, max(count, 1))[:count]
+    ramp = cv2.applyColorMap(np.round(255 * levels).astype(np.uint8)[None, :],
+                             cv2.COLORMAP_VIRIDIS)[0]
+    return [tuple(int(c) for c in bgr) for bgr in ramp]
 
 
 def _series_colors(names: Iterable[str], colors: Mapping[str, Color] | None) -> list[Color]:
@@ -342,8 +360,12 @@ class _Axes:
                       _TICK_SCALE)
 
     def categories(self, names: Sequence[str], notes: dict[str, str] | None = None) -> None:
-        """Category ticks at x = 0, 1, ...: the name under each and its note (muted) below."""
+        """Category ticks at x = 0, 1, ...: the name under each and its note (muted) below,
+        all at one size (the largest at which every one fits its column)."""
         spacing = (self.right - self.left) / max(len(names), 1)
+        texts = [t for name in names for t in (name, (notes or {}).get(name)) if t]
+        scale = min((_fit_scale(t, _LABEL_SCALE, spacing - 4) for t in texts),
+                    default=_LABEL_SCALE)
         for index, name in enumerate(names):
             col = self.px(index)
             cv2.line(self.img, (col, self.bottom), (col, self.bottom + _TICK_LENGTH), DARK, 1,
@@ -352,7 +374,6 @@ class _Axes:
             for text, color in ((name, DARK), ((notes or {}).get(name), MUTED)):
                 if not text:
                     continue
-                scale = _fit_scale(text, _LABEL_SCALE, spacing - 4)
                 width, height = _text_size(text, scale)
                 baseline += height + 4
                 _put_text(self.img, text, (col - width // 2, baseline), scale, color)
@@ -638,20 +659,28 @@ def errorbar_chart(x: np.ndarray,
     return write_png(path, ax.img)
 
 
+def pale(color: Color, weight: float = PAIR_WEIGHT) -> Color:
+    """``color`` at ``weight`` over the white background: a lighter tint of the same hue."""
+    return tuple(round(255 * (1.0 - weight) + c * weight) for c in color)
+
+
 def difference_chart(values: dict[str, tuple[float, float, float]], *, title: str,
                      ylabel: str, notes: dict[str, str] | None = None,
+                     pairs: Mapping[str, np.ndarray] | None = None,
                      path: Path | None = None, size: tuple[int, int] = DEFAULT_SIZE,
                      colors: Mapping[str, Color] | None = None) -> np.ndarray:
     """One column per key: values[name] = (estimate, low, high), e.g. a mean paired difference
-    and its 95 % interval, against a dashed zero line.
+    and its 95 % interval, against a dashed zero line; pairs[name], where given, the
+    differences it summarises, one dot each behind it.
 
     Category i sits at x = i (x range [-0.5, n - 0.5], labels under the axis, notes[name] as
-    an extra muted line under its label) in :func:`color_of` (i) (or ``colors[name]``): the
-    interval as a vertical bar (2 px, caps ±8 px) from low to high where both are finite, and
-    a dot of radius 5 at the estimate where it is finite. The y range is
-    :func:`range_with_zero` of the estimates and intervals, so the zero line (dashed,
-    :data:`MUTED`, drawn under the data) is always in the data area. Returns the BGR image;
-    writes it to ``path`` if given.
+    an extra muted line under its label) in :func:`color_of` (i) (or ``colors[name]``): each
+    finite pair a dot of radius 3 at x = i + :func:`jitter_offsets` in :func:`pale` of the
+    colour (drawn first, so the summary stays on top), the interval as a vertical bar (2 px,
+    caps ±8 px) from low to high where both are finite, and a dot of radius 5 at the estimate
+    where it is finite. The y range is :func:`range_with_zero` of the estimates, intervals and
+    pairs, so the zero line (dashed, :data:`MUTED`, drawn under the data) is always in the data
+    area. Returns the BGR image; writes it to ``path`` if given.
     """
     names = list(values)
     triples = {}
@@ -659,11 +688,20 @@ def difference_chart(values: dict[str, tuple[float, float, float]], *, title: st
         if len(values[name]) != 3:
             raise ValueError(f"category {name!r} must be (estimate, low, high)")
         triples[name] = tuple(float(v) for v in values[name])
+    points = {}
+    for name in names:
+        array = np.asarray((pairs or {}).get(name, []), dtype=float).ravel()
+        points[name] = array[np.isfinite(array)]
     ax = _Axes(size, (-0.5, max(len(names), 1) - 0.5),
-               range_with_zero(np.array(t) for t in triples.values()))
+               range_with_zero([np.array(t) for t in triples.values()] + list(points.values())))
     _dashed_hline(ax.img, ax.py(0.0), ax.left, ax.right, MUTED)
 
-    for index, (name, color) in enumerate(zip(names, _series_colors(names, colors))):
+    palette = _series_colors(names, colors)
+    for index, (name, color) in enumerate(zip(names, palette)):
+        for offset, value in zip(jitter_offsets(points[name].size), points[name]):
+            cv2.circle(ax.img, (ax.px(index + offset), ax.py(value)), 3, pale(color), -1,
+                       cv2.LINE_AA)
+    for index, (name, color) in enumerate(zip(names, palette)):
         estimate, low, high = triples[name]
         col = ax.px(index)
         if np.isfinite(low) and np.isfinite(high):

@@ -18,6 +18,7 @@ import numpy as np
 from pydrake.geometry import Mesh, Meshcat, StartMeshcat
 from pydrake.math import RigidTransform, RotationMatrix
 
+from drake_sa.common.text import FONT
 from drake_sa.humans.joystick import KEY_HELP
 
 #: The camera, above and behind the user's left shoulder (the user sits left of the arm's base,
@@ -60,7 +61,7 @@ def legend_image(lines: Sequence[tuple[str, tuple[int, int, int]]], width: int =
     image = np.full((height, width, 3), 245, dtype=np.uint8)
     cv2.rectangle(image, (0, 0), (width - 1, height - 1), (120, 120, 120), 4)
     for i, (text, bgr) in enumerate(lines):
-        cv2.putText(image, text, (24, line_height * (i + 1)), cv2.FONT_HERSHEY_SIMPLEX, 1.0,
+        cv2.putText(image, text, (24, line_height * (i + 1)), FONT, 1.0,
                     bgr, 2, cv2.LINE_AA)
     return image
 

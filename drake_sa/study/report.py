@@ -83,14 +83,22 @@ def _rate(flags: list) -> float:
 def paired_comparison(rows: list[dict], reference: list[dict], rng_name: str,
                       seed: int) -> dict[str, Interval]:
     """Mean of (condition − reference) over the (user, scene) pairs, with bootstrap 95% CIs."""
+    pairs = _pairs(rows, reference)
+    return {metric: bootstrap_interval(pair_differences(pairs, metric),
+                                       random_stream(seed, f"{rng_name}/{metric}"))
+            for metric in PAIRED_METRICS}
+
+
+def _pairs(rows: list[dict], reference: list[dict]) -> list[tuple[dict, dict]]:
+    """The (condition row, reference row) of each (user, scene) pair both ran without error."""
     by_pair = {(r["user"], r["scene"]): r for r in reference if not r.get("error")}
-    pairs = [(r, by_pair[(r["user"], r["scene"])]) for r in rows
-             if not r.get("error") and (r["user"], r["scene"]) in by_pair]
-    comparison = {}
-    for metric in PAIRED_METRICS:
-        diffs = np.array([metric_value(a, metric) - metric_value(b, metric) for a, b in pairs])
-        comparison[metric] = bootstrap_interval(diffs, random_stream(seed, f"{rng_name}/{metric}"))
-    return comparison
+    return [(r, by_pair[(r["user"], r["scene"])]) for r in rows
+            if not r.get("error") and (r["user"], r["scene"]) in by_pair]
+
+
+def pair_differences(pairs: list[tuple[dict, dict]], metric: str) -> np.ndarray:
+    """condition − reference of ``metric``, one per pair (NaN where either has none)."""
+    return np.array([metric_value(a, metric) - metric_value(b, metric) for a, b in pairs])
 
 
 def group_indices(config: StudyConfig, rows: list[dict]) -> list[tuple[float | None, list[int]]]:
@@ -290,9 +298,11 @@ def condition_colors(names: Iterable[str]) -> dict[str, plots.Color]:
 
 
 def difference_label(metric: str, reference: str) -> str:
-    """The y label of a paired difference, stating the sign convention (ASCII: Hershey font)."""
-    name, below = DIFFERENCE_METRICS[metric]
-    return f"condition - {reference}: {name} (below 0: {below})"
+    """The y label of a paired difference, stating the sign convention (ASCII: Hershey font).
+    The panel's title names the metric and its unit: with both here, the longest label was
+    drawn at half the others' size to fit a panel's height."""
+    _, below = DIFFERENCE_METRICS[metric]
+    return f"condition - {reference} (below 0: {below})"
 
 
 def _from_zero(arrays: Iterable[np.ndarray]) -> tuple[float, float] | None:
@@ -302,6 +312,12 @@ def _from_zero(arrays: Iterable[np.ndarray]) -> tuple[float, float] | None:
     if values.size == 0 or values.max() <= 0:
         return None
     return 0.0, 1.05 * float(values.max())
+
+
+def sweep_suffix(field: str, value: float) -> str:
+    """The file-name suffix of a sweep value's figures, ``-FIELD_VALUE`` (``-modal_1``): no
+    ``=``, which some shells, LaTeX's graphicx and URLs take for something else."""
+    return f"-{field}_{value:g}"
 
 
 def plot_group(out: Path, suffix: str, conditions: tuple[str, ...], rows: list[dict],
@@ -329,25 +345,37 @@ def _pairs_note(n: int) -> str:
     return f"n={n}" if n >= MIN_PAIRS else f"n={n} (rough)"
 
 
-def plot_paired_differences(out: Path, suffix: str, group: dict, title: str) -> Path | None:
+#: One panel of paired_differences.png, (width, height) px: two a row make a figure of about a
+#: paper column's proportions (1120 × 1040 for the four metrics), which a 4:1 row was not.
+PAIRED_PANEL = (560, 520)
+
+
+def plot_paired_differences(out: Path, suffix: str, group: dict, title: str,
+                            rows: list[dict] | None = None) -> Path | None:
     """paired_differences{suffix}.png: per condition, the mean paired difference from the
     reference (condition − reference) with its bootstrap 95% interval, one panel per metric of
-    DIFFERENCE_METRICS, n under each condition; None (no file) without paired comparisons."""
+    DIFFERENCE_METRICS, n under each condition, and with the group's ``rows`` each pair's own
+    difference behind them; None (no file) without paired comparisons."""
     paired = group.get(PAIRED_KEY)
     if not paired:
         return None
     colors = condition_colors(paired)
+    by_condition = {c: [r for r in rows or [] if r["condition"] == c]
+                    for c in [*paired, REFERENCE_CONDITION]}
+    pairs = {c: _pairs(by_condition[c], by_condition[REFERENCE_CONDITION]) for c in paired}
     panels = []
     for metric, (name, _) in DIFFERENCE_METRICS.items():
         cells = {c: metrics[metric] for c, metrics in paired.items()}
         panels.append(plots.difference_chart(
             {c: tuple(_nan(cell[k]) for k in ("estimate", "low", "high"))
              for c, cell in cells.items()},
-            title=f"{name}: mean and 95% interval{title}",
+            title=f"{name}: pairs, mean, 95% interval{title}",
             ylabel=difference_label(metric, REFERENCE_CONDITION),
-            notes={c: _pairs_note(cell["n"]) for c, cell in cells.items()}, colors=colors))
+            notes={c: _pairs_note(cell["n"]) for c, cell in cells.items()},
+            pairs={c: pair_differences(pairs[c], metric) for c in paired},
+            size=PAIRED_PANEL, colors=colors))
     path = out / f"paired_differences{suffix}.png"
-    # Two panels a row, so that the figure keeps a page's proportions as metrics are added.
+    # Two panels a row, so that the figure keeps a column's proportions as metrics are added.
     if len(panels) % 2:
         panels.append(np.full_like(panels[0], 255))
     plots.write_png(path, np.vstack([np.hstack(panels[i:i + 2])

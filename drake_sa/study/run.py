@@ -43,6 +43,7 @@ from drake_sa.study.report import (
     plot_sweep,
     summarize,
     summary_markdown,
+    sweep_suffix,
     write_curves_csv,
     write_summary_json,
     write_trials_csv,
@@ -330,11 +331,11 @@ def _run_locked(config: StudyConfig, specs: list[TrialSpec], out: Path, jobs: in
     write_summary_json(out / "summary.json", summary)
     (out / "summary.md").write_text(summary_markdown(summary))
     for (value, picked), group in zip(group_indices(config, rows), summary["groups"]):
-        suffix = "" if value is None else f"-{config.sweep.field}={value:g}"
+        suffix = "" if value is None else sweep_suffix(config.sweep.field, value)
         title = "" if value is None else f" ({config.sweep.field} = {value:g})"
         plot_group(out, suffix, config.conditions, [rows[i] for i in picked],
                    [curves[i] for i in picked], title)
-        plot_paired_differences(out, suffix, group, title)
+        plot_paired_differences(out, suffix, group, title, [rows[i] for i in picked])
     if (config.sweep is not None and REFERENCE_CONDITION in config.conditions
             and len(config.conditions) > 1):
         plot_sweep(out, summary)

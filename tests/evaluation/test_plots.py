@@ -432,6 +432,49 @@ def test_difference_chart_keeps_zero_inside_and_notes_under_the_labels():
         difference_chart({"a": (1.0, 2.0)}, title="t", ylabel="y")
 
 
+def test_difference_chart_draws_the_pairs_pale_behind_the_summary():
+    values = {"a": (1.0, 0.6, 1.4)}
+    pairs = {"a": np.array([0.2, 1.0, 2.6, np.nan])}  # 2.6 lies beyond the interval
+    img = difference_chart(values, title="t", ylabel="y", pairs=pairs, colors={"a": COLORS[0]})
+    ylim, xlim = padded(0.0, 2.6), (-0.5, 0.5)  # the range holds the pairs too
+    pale = plots.pale(COLORS[0])
+    assert pale == tuple(round(255 * 0.6 + c * 0.4) for c in COLORS[0])
+    # Each finite pair a pale dot at its row, jittered as the strip chart's dots are.
+    for value, offset in zip([0.2, 1.0, 2.6], jitter_offsets(3)):
+        assert is_color(img[row_of(value, ylim), col_of(offset, xlim)], pale), value
+    # The estimate's dot on top: the pair at 1.0 sits under it (offset 0), in full colour.
+    col = col_of(0, xlim)
+    assert np.all(is_color(img[row_of(1.0, ylim), col - 3:col + 4], COLORS[0]))
+    assert np.all(is_color(img[row_of(1.4, ylim):row_of(0.6, ylim) + 1, col], COLORS[0]))
+
+
+def test_category_labels_share_one_size():
+    # One long name needs a smaller size to fit its column; the short ones take it too.
+    names = ["a", "c", "a_condition_with_a_long_name"]
+    img = difference_chart({n: (0.5, 0.4, 0.6) for n in names}, title="", ylabel="",
+                           size=(400, 300))
+    left, _, right, bottom = plot_area((400, 300))
+    labels = img[bottom + 8:bottom + 30]
+
+    def glyph_height(column_range):
+        rows = np.flatnonzero(np.any(np.any(labels[:, column_range] != BACKGROUND, axis=2),
+                                     axis=1))
+        return rows.max() - rows.min() + 1
+
+    spacing = (right - left) / 3
+    a = slice(int(left + 0.25 * spacing), int(left + 0.75 * spacing))
+    b = slice(int(left + 1.25 * spacing), int(left + 1.75 * spacing))
+    # "a" and "c" have no ascenders or descenders: one size, one height.
+    assert glyph_height(a) == glyph_height(b)
+    alone = difference_chart({"a": (0.5, 0.4, 0.6), "c": (0.5, 0.4, 0.6)}, title="",
+                             ylabel="", size=(400, 300))
+    spacing2 = (right - left) / 2
+    a2 = slice(int(left + 0.25 * spacing2), int(left + 0.75 * spacing2))
+    rows = np.flatnonzero(np.any(np.any(alone[bottom + 8:bottom + 30, a2] != BACKGROUND,
+                                        axis=2), axis=1))
+    assert glyph_height(a) < rows.max() - rows.min() + 1  # smaller than at the full size
+
+
 def test_long_titles_and_y_labels_shrink_to_fit_the_image():
     ylabel = "condition - shared: stabilisation fraction (below 0: earlier), and then some"
     img = difference_chart({"a": (1.0, 0.5, 1.5)}, title="a title " * 12, ylabel=ylabel,

@@ -402,6 +402,26 @@ def test_cli_cv_per_event_and_plots(tmp_path, capsys):
     assert (tmp_path / "plots" / "accuracy_vs_lead.png").stat().st_size > 1000
     assert (tmp_path / "plots" / "reliability.png").stat().st_size > 1000
     assert "leave-one-participant-out" in capsys.readouterr().out
+    # The plots draw no series in a study condition's colour: the model in a spare one of the
+    # cycle, each baseline and chance in colours of their own.
+    import cv2
+
+    from drake_sa.cli.replay import replay_colors
+    from drake_sa.evaluation.plots import BASELINE_COLORS, COLORS, REFERENCE_COLOR
+    from drake_sa.sim.conditions import CONDITIONS
+
+    def has(image, color):
+        return bool(np.any(np.all(image == np.array(color, np.uint8), axis=-1)))
+
+    accuracy = cv2.imread(str(tmp_path / "plots" / "accuracy_vs_lead.png"))
+    reliability = cv2.imread(str(tmp_path / "plots" / "reliability.png"))
+    for image in (accuracy, reliability):
+        assert not any(has(image, c) for c in COLORS[:len(CONDITIONS)])
+    colors = replay_colors(["kalman", "last_gaze_nearest", "most_dwelled", "chance"])
+    assert colors == {"kalman": COLORS[len(CONDITIONS)], "last_gaze_nearest": BASELINE_COLORS[0],
+                      "most_dwelled": BASELINE_COLORS[1], "chance": REFERENCE_COLOR}
+    assert all(has(accuracy, c) for c in colors.values())
+    assert has(reliability, REFERENCE_COLOR)  # "perfect"
 
 
 def test_saved_parameters_load_back_with_their_provenance(tmp_path):

@@ -10,6 +10,7 @@ import cv2
 import numpy as np
 import pytest
 
+from drake_sa.evaluation import plots
 from drake_sa.evaluation.plots import COLORS, DARK, MUTED, color_of, plot_area
 from drake_sa.evaluation.statistics import CURVE_POINTS
 from drake_sa.sim.conditions import CONDITIONS
@@ -17,6 +18,7 @@ from drake_sa.study import report
 from drake_sa.study.plan import ACCURACY_FRACTIONS, StudyConfig, parse_sweep
 from drake_sa.study.report import (
     PAIRED_METRICS,
+    PAIRED_PANEL,
     condition_color,
     plot_group,
     plot_paired_differences,
@@ -30,13 +32,22 @@ LEFT, TOP, RIGHT, BOTTOM = plot_area(PANEL)
 MIDDLE = slice(LEFT + (RIGHT - LEFT) // 3, LEFT + 2 * (RIGHT - LEFT) // 3)
 
 
-def row_of(y: float, ylim: tuple[float, float]) -> int:
+#: A panel of the paired chart and its data area.
+P_WIDTH, P_HEIGHT = PAIRED_PANEL
+P_AREA = plot_area(PAIRED_PANEL)
+P_MIDDLE = slice(P_AREA[0] + (P_AREA[2] - P_AREA[0]) // 3,
+                 P_AREA[0] + 2 * (P_AREA[2] - P_AREA[0]) // 3)
+
+
+def row_of(y: float, ylim: tuple[float, float], area=(LEFT, TOP, RIGHT, BOTTOM)) -> int:
     """The linear y mapping documented in drake_sa.evaluation.plots (y upward)."""
-    return int(round(TOP + (BOTTOM - TOP) * (ylim[1] - y) / (ylim[1] - ylim[0])))
+    top, bottom = area[1], area[3]
+    return int(round(top + (bottom - top) * (ylim[1] - y) / (ylim[1] - ylim[0])))
 
 
-def col_of(x: float, xlim: tuple[float, float]) -> int:
-    return int(round(LEFT + (RIGHT - LEFT) * (x - xlim[0]) / (xlim[1] - xlim[0])))
+def col_of(x: float, xlim: tuple[float, float], area=(LEFT, TOP, RIGHT, BOTTOM)) -> int:
+    left, right = area[0], area[2]
+    return int(round(left + (right - left) * (x - xlim[0]) / (xlim[1] - xlim[0])))
 
 
 def padded(lo: float, hi: float) -> tuple[float, float]:
@@ -82,9 +93,9 @@ def paired_cells(completion: tuple, integral: tuple, stabilization: tuple,
 
 
 def panel_of(image: np.ndarray, index: int) -> np.ndarray:
-    """The paired chart's panel ``index``: two 800 × 500 panels a row, left to right."""
+    """The paired chart's panel ``index``: two PAIRED_PANEL panels a row, left to right."""
     row, column = divmod(index, 2)
-    return image[500 * row:500 * (row + 1), 800 * column:800 * (column + 1)]
+    return image[P_HEIGHT * row:P_HEIGHT * (row + 1), P_WIDTH * column:P_WIDTH * (column + 1)]
 
 
 # --------------------------------------------------------------------------------------------
@@ -153,10 +164,12 @@ def test_the_paired_chart_draws_each_difference_at_its_rows(tmp_path):
                                      (-0.5, -0.9, -0.2)),
               "shared_gaze": paired_cells((-0.4, -0.7, -0.1), (-0.3, -0.6, 0.1),
                                           (0.2, 0.1, 0.3), (0.3, 0.1, 0.45))}
-    path = plot_paired_differences(tmp_path, "-x=1", {"paired_vs_shared": paired}, " (x = 1)")
-    assert path == tmp_path / "paired_differences-x=1.png"
+    path = plot_paired_differences(tmp_path, "-x_1", {"paired_vs_shared": paired}, " (x = 1)")
+    assert path == tmp_path / "paired_differences-x_1.png"
     image = cv2.imread(str(path))
-    assert image.shape == (2 * 500, 2 * 800, 3)
+    # Two 560 x 520 panels a row: about a paper column's proportions (it was 1600 x 1000, and a
+    # 2400 x 500 row before that).
+    assert image.shape == (2 * 520, 2 * 560, 3)
     xlim = (-0.5, 1.5)
     panels = ("completion_time_s", "input_integral", "stabilization_fraction", "log_p_true_mean")
     for panel, metric in enumerate(panels):
@@ -165,21 +178,50 @@ def test_the_paired_chart_draws_each_difference_at_its_rows(tmp_path):
                    for c in paired}
         values = [v for t in triples.values() for v in t]
         ylim = padded(min(min(values), 0.0), max(max(values), 0.0))
-        zero = row_of(0.0, ylim)
-        assert np.any(is_color(chart[zero, MIDDLE], MUTED))  # the dashed zero line
+        zero = row_of(0.0, ylim, P_AREA)
+        assert np.any(is_color(chart[zero, P_MIDDLE], MUTED))  # the dashed zero line
         for column, (name, (estimate, low, high)) in enumerate(triples.items()):
-            col, color = col_of(column, xlim), condition_color(name)
-            assert np.all(is_color(chart[row_of(high, ylim):row_of(low, ylim) + 1, col], color))
-            assert np.all(is_color(chart[row_of(estimate, ylim), col - 3:col + 4], color))
+            col, color = col_of(column, xlim, P_AREA), condition_color(name)
+            assert np.all(is_color(chart[row_of(high, ylim, P_AREA):
+                                         row_of(low, ylim, P_AREA) + 1, col], color))
+            assert np.all(is_color(chart[row_of(estimate, ylim, P_AREA), col - 3:col + 4],
+                                   color))
     # Faster than shared: the whole completion interval is below the zero line.
     completion = panel_of(image, 0)
     ylim = padded(-0.7, 1.9)
-    col = col_of(1, xlim)
+    col = col_of(1, xlim, P_AREA)
     drawn = np.flatnonzero(is_color(completion[:, col], condition_color("shared_gaze")))
-    assert drawn.min() > row_of(0.0, ylim)
-    # The y label states the convention.
+    assert drawn.min() > row_of(0.0, ylim, P_AREA)
+    # The y label states the convention; the panel's title names the metric.
     assert report.difference_label("completion_time_s", "shared") == \
-        "condition - shared: completion time [s] (below 0: faster)"
+        "condition - shared (below 0: faster)"
+
+
+def test_the_paired_chart_draws_each_pair_behind_the_mean_and_interval(tmp_path):
+    from drake_sa.evaluation.plots import pale
+
+    # Four (user, scene) pairs: teleop 1.0, 1.5, 2.0 and 3.5 s slower than shared.
+    config = StudyConfig(users=2, scenes=2, conditions=("teleop", "shared"))
+    slower = {(0, 0): 1.0, (0, 1): 1.5, (1, 0): 2.0, (1, 1): 3.5}
+    rows = [trial_row(u, m, c, 5.0 + (slower[u, m] if c == "teleop" else 0.0))
+            for (u, m) in slower for c in config.conditions]
+    group = summarize(config, rows)["groups"][0]
+    path = plot_paired_differences(tmp_path, "", group, "", rows)
+    chart = panel_of(cv2.imread(str(path)), 0)
+    cell = group["paired_vs_shared"]["teleop"]["completion_time_s"]
+    assert cell["estimate"] == pytest.approx(2.0)
+    ylim = padded(0.0, 3.5)  # the pairs reach past the interval: the range holds them
+    col = col_of(0, (-0.5, 0.5), P_AREA)
+    blue, light = condition_color("teleop"), pale(condition_color("teleop"))
+    # Each pair is a pale dot at its row, a little beside the column (the strip chart's jitter).
+    for value, offset in zip(slower.values(), plots.jitter_offsets(4)):
+        x = col_of(offset, (-0.5, 0.5), P_AREA)
+        assert is_color(chart[row_of(value, ylim, P_AREA), x], light), value
+    # The mean's dot, on top, in the condition's own colour (the 2.0 s pair is under it).
+    assert np.all(is_color(chart[row_of(2.0, ylim, P_AREA), col - 3:col + 4], blue))
+    # Without the rows, no pairs: only the summary is drawn.
+    bare = panel_of(cv2.imread(str(plot_paired_differences(tmp_path, "-bare", group, ""))), 0)
+    assert not np.any(is_color(bare, light))
 
 
 def test_the_paired_chart_notes_the_pairs_and_needs_paired_entries(tmp_path):
@@ -191,8 +233,8 @@ def test_the_paired_chart_notes_the_pairs_and_needs_paired_entries(tmp_path):
     for panel in range(4):  # in each panel, only the notes under the labels change
         changed = np.flatnonzero(np.any(panel_of(many, panel) != panel_of(few, panel),
                                         axis=(1, 2)))
-        assert changed.size > 0 and changed.min() > BOTTOM + 20
-        assert np.any(is_color(panel_of(few, panel)[BOTTOM + 20:], MUTED))
+        assert changed.size > 0 and changed.min() > P_AREA[3] + 20
+        assert np.any(is_color(panel_of(few, panel)[P_AREA[3] + 20:], MUTED))
     assert plot_paired_differences(tmp_path, "-none", {"conditions": {}}, "") is None
     assert plot_paired_differences(tmp_path, "-empty", {"paired_vs_shared": {}}, "") is None
     assert not (tmp_path / "paired_differences-none.png").exists()
@@ -279,10 +321,11 @@ def test_run_study_writes_a_paired_chart_per_sweep_value(tmp_path, monkeypatch, 
     with caplog.at_level(logging.WARNING, logger="drake_sa.study.report"):
         study.run_study(config, tmp_path, jobs=1, progress=False)
     for value in ("0.1", "0.5"):
-        image = cv2.imread(str(tmp_path / f"paired_differences-goal_fixation_share={value}.png"))
-        assert image is not None and image.shape == (1000, 1600, 3)
+        image = cv2.imread(str(tmp_path / f"paired_differences-goal_fixation_share_{value}.png"))
+        assert image is not None and image.shape == (1040, 1120, 3)
         assert np.any(is_color(image, condition_color("shared_gaze")))
         assert not np.any(is_color(image, condition_color("shared")))  # the reference
     assert cv2.imread(str(tmp_path / "differences_vs_goal_fixation_share.png")) is not None
+    assert not [p.name for p in tmp_path.iterdir() if "=" in p.name]
     assert (tmp_path / "summary.md").read_text().count("Only 2 pairs") == 2
     assert len([r for r in caplog.records if r.name == "drake_sa.study.report"]) == 1

@@ -259,7 +259,7 @@ def test_a_gaze_sweep_changes_what_the_eyes_do_and_plots_the_benefit(tmp_path):
     assert measured["0.6"] > measured["0.05"] + 0.2
     assert [g["sweep_value"] for g in summary["groups"]] == [0.05, 0.6]
     for value in ("0.05", "0.6"):
-        assert (tmp_path / f"p_true-goal_fixation_share={value}.png").exists()
+        assert (tmp_path / f"p_true-goal_fixation_share_{value}.png").exists()
     assert cv2.imread(str(tmp_path / "differences_vs_goal_fixation_share.png")) is not None
     saved = json.loads((tmp_path / "summary.json").read_text())
     assert saved["study"]["sweep"] == {"field": "goal_fixation_share", "scope": "gaze",
