@@ -14,6 +14,9 @@ from drake_sa.sim.yaml_schema import Range
 
 #: --realtime: a target rate, 0 for as fast as possible; a typo guard above.
 REALTIME = Range(0.0, 100.0, "", "0 runs as fast as possible")
+#: A person at the Meshcat page, live: how long the trial waits for their first input before
+#: its time limit starts counting anyway [s] (finding the page and the keys takes a while).
+MESHCAT_INPUT_WAIT_S = 600.0
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -73,31 +76,50 @@ def run(args: argparse.Namespace) -> int:
     if scenario.user.kind == "meshcat" and not args.meshcat:
         where = "--user meshcat" if args.user else f"{args.scenario}: user.kind: meshcat"
         raise OptionError(f"{where} needs Meshcat (drop --no-meshcat)")
-    meshcat = None
+    meshcat, before_start = None, None
     interactive = sys.stdin.isatty() and sys.stdout.isatty()
-    live = args.realtime > 0 or scenario.user.kind == "meshcat"
+    person = scenario.user.kind == "meshcat"
+    live = args.realtime > 0 or person
+    # A person gets time to find the keys: their clock starts at their first input. (Not when
+    # the trial runs faster than real time, where nobody could react.)
+    input_wait = MESHCAT_INPUT_WAIT_S if person and args.realtime > 0 else 0.0
+    goal = None
+    if person:
+        from drake_sa.sim.diagram import user_goal_index
+
+        goal = scenario.goals[user_goal_index(scenario)].object
+        clock = ("starts at your first input" if input_wait
+                 else "runs from the start (--realtime 0)")
+        print(f"Your goal: the {goal} (ringed in yellow on the page). The trial's "
+              f"{scenario.duration:g} s {clock}; Esc stops it.", flush=True)
+    waited = {"browser": False}
     if args.meshcat:
         from drake_sa.sim.live_view import start_meshcat, wait_for_browser
 
-        meshcat = start_meshcat(with_keys=scenario.user.kind == "meshcat")
+        meshcat = start_meshcat(with_keys=person, goal=goal)
         wait = args.wait_for_browser if args.wait_for_browser is not None else (
             live and interactive)
         if wait:
             print(f"Meshcat: {meshcat.web_url()} — open it in a browser; the trial starts "
                   "when it connects (Ctrl-C quits)", flush=True)
-            try:
+
+            def before_start() -> None:
                 wait_for_browser(meshcat)
-            except KeyboardInterrupt:
-                print("No browser connected; nothing was run.")
-                return 130
+                waited["browser"] = True
         else:
             print(f"Meshcat: {meshcat.web_url()} (open it in a browser)", flush=True)
     out.mkdir(parents=True, exist_ok=True)
     try:
         result = run_trial(scenario, args.condition, meshcat, args.realtime,
-                           video_path=out / "gaze_heatmap.mp4", progress=True)
+                           video_path=out / "gaze_heatmap.mp4", progress=True,
+                           input_wait_s=input_wait, before_start=before_start)
     except ScenarioError as e:  # found while building: say which file it came from
         raise ScenarioError(f"{args.scenario}: {e}") from None
+    except KeyboardInterrupt:
+        if before_start is None or waited["browser"]:
+            raise
+        print("No browser connected; nothing was run.")
+        return 130
     write_outputs(result, out, meshcat)
     if args.episode_out is not None:
         if result.episode is None:
@@ -107,8 +129,7 @@ def run(args: argparse.Namespace) -> int:
         write_episode(result.episode, args.episode_out)
         print(f"Gaze episode in {args.episode_out}/")
     m = result.metrics
-    outcome = (f"reached the {m['goal']} in {m['completion_time_s']:.2f} s" if m["success"]
-               else f"did not reach the {m['goal']} within {scenario.duration:g} s")
+    outcome = trial_outcome(m, scenario.duration)
     print(f"{m['condition']} (seed {m['seed']}): {outcome}; simulated {m['sim_time_s']:.2f} s "
           f"in {m['wall_time_s']:.2f} s of wall time "
           f"({m['sim_time_s'] / max(m['wall_time_s'], 1e-9):.2f}x real time)")
@@ -121,3 +142,14 @@ def run(args: argparse.Namespace) -> int:
               flush=True)
         serve_until_interrupted()
     return 0
+
+
+def trial_outcome(metrics: dict, duration: float) -> str:
+    """The final line's verdict: reached, stopped by the user (Esc), or out of time."""
+    goal = metrics["goal"]
+    if metrics["success"]:
+        return f"reached the {goal} in {metrics['completion_time_s']:.2f} s"
+    if metrics.get("stopped_by_user"):
+        return (f"stopped_by_user: you stopped the trial (Esc) at {metrics['sim_time_s']:.2f} s, "
+                f"before reaching the {goal}")
+    return f"did not reach the {goal} within {duration:g} s"

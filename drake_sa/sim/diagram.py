@@ -29,10 +29,12 @@ from drake_sa.humans.systems.joystick_user_model import JoystickUserModel
 from drake_sa.humans.systems.meshcat_joystick import MeshcatJoystick
 from drake_sa.sim.conditions import Condition, UserKind
 from drake_sa.sim.gaze_pipeline import GazePorts, add_gaze_pipeline
+from drake_sa.sim.live_view import mark_goal
 from drake_sa.sim.scenario import Scenario, user_params
 from drake_sa.sim.station import Station, build_station
 from drake_sa.sim.systems.assistance_gate import AssistanceGate
 from drake_sa.sim.systems.belief_display import BeliefDisplay
+from drake_sa.sim.systems.trial_clock import TrialClock
 
 
 @dataclasses.dataclass
@@ -47,6 +49,8 @@ class TrialDiagram:
     logs: dict[str, VectorLogSink]
     visualizer: MeshcatVisualizer | None
     gaze: GazePorts | None = None
+    #: With a person at Meshcat: the time limit, counted from their first input.
+    clock: TrialClock | None = None
 
 
 def user_goal_index(scenario: Scenario) -> int:
@@ -58,10 +62,13 @@ def user_goal_index(scenario: Scenario) -> int:
 
 
 def build_diagram(scenario: Scenario, condition: str = "teleop",
-                  meshcat: Meshcat | None = None, video_path: Path | None = None) -> TrialDiagram:
+                  meshcat: Meshcat | None = None, video_path: Path | None = None,
+                  input_wait_s: float = 0.0) -> TrialDiagram:
     """Builds the whole trial diagram: station, user, command path, gaze and loggers.
 
     ``video_path``, with a gaze condition and detected fiducials, records the heat-map video.
+    With a person at Meshcat the time limit counts from their first input, or from
+    ``input_wait_s`` s without one (:class:`TrialClock`).
     """
     try:
         condition = Condition.parse(condition)
@@ -95,6 +102,11 @@ def build_diagram(scenario: Scenario, condition: str = "teleop",
         builder.Connect(X_WE, user.GetInputPort("X_WE"))
     builder.Connect(user.GetOutputPort("deflection"), joystick.GetInputPort("deflection"))
     user_twist = joystick.GetOutputPort("V_WE_user")
+    clock = None
+    if scenario.user.kind == UserKind.MESHCAT:
+        clock = builder.AddNamedSystem("clock", TrialClock(scenario.duration, period,
+                                                           input_wait_s, meshcat))
+        builder.Connect(user_twist, clock.GetInputPort("V_WE_user"))
 
     # The belief runs in every condition, so each trial's trace shows what the robot would infer.
     controller_config, belief_config = scenario.controller, scenario.belief
@@ -151,6 +163,10 @@ def build_diagram(scenario: Scenario, condition: str = "teleop",
             builder.Connect(command, gate.GetInputPort("V_WE_command"))
             command = gate.GetOutputPort("V_WE_gated")
     builder.Connect(command, station.diagram.GetInputPort("V_WE_command"))
+    if meshcat is not None and scenario.user.kind == UserKind.MESHCAT:
+        goal = station.goals[true_goal].geometry  # the person's: marked on the page
+        mark_goal(meshcat, station.goals[true_goal].name,
+                  goal.p_WG - [0.0, 0.0, goal.top_z - goal.p_WG[2]], goal.footprint_radius)
     if meshcat is not None:
         tops = np.array([[*g.geometry.p_WG[:2], g.geometry.top_z] for g in station.goals])
         display = builder.AddNamedSystem("belief_display", BeliefDisplay(
@@ -194,6 +210,6 @@ def build_diagram(scenario: Scenario, condition: str = "teleop",
     if meshcat is not None:
         visualizer = next(s for s in station.diagram.GetSystems()
                           if isinstance(s, MeshcatVisualizer))
-    return TrialDiagram(diagram, station, condition, true_goal, logs, visualizer, gaze)
+    return TrialDiagram(diagram, station, condition, true_goal, logs, visualizer, gaze, clock)
 
 

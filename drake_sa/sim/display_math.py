@@ -93,3 +93,17 @@ def checked_goal_markers(goal_names, p_WO) -> tuple[list[str], np.ndarray]:
     if len(set(names)) != len(names) or any(not n or "/" in n for n in names):
         raise ValueError(f"goal names must be unique, non-empty and free of '/': {names}")
     return names, p_WO
+
+
+#: The characters a belief label's number is drawn from, and its three digit places: p shown
+#: to two decimals is "d.dd", its first digit 0 or 1.
+NUMBER_PLACES = ("01", "0123456789", "0123456789")
+
+
+def belief_digits(probability: float) -> tuple[str, str, str] | None:
+    """The three digits of ``probability`` written "d.dd" (clipped to [0, 1]); None for NaN."""
+    p = float(probability)
+    if not np.isfinite(p):
+        return None
+    text = f"{min(max(p, 0.0), 1.0):.2f}"
+    return text[0], text[2], text[3]

@@ -84,7 +84,8 @@ class TrialResult:
 def run_trial(scenario: Scenario, condition: str = "teleop", meshcat: Meshcat | None = None,
               realtime_rate: float = 0.0, video_path: Path | None = None,
               progress: bool = False,
-              inspect: Callable[[TrialDiagram, Context, int, float | None], Any] | None = None
+              inspect: Callable[[TrialDiagram, Context, int, float | None], Any] | None = None,
+              input_wait_s: float = 0.0, before_start: Callable[[], None] | None = None
               ) -> TrialResult:
     """Simulates one trial until success or the time limit and returns its metrics and trace.
 
@@ -92,8 +93,12 @@ def run_trial(scenario: Scenario, condition: str = "teleop", meshcat: Meshcat | 
     once the run has taken two seconds (short runs print nothing). ``inspect``, called with the
     trial, its finished context, the final goal's index and the success time (None without
     one), reads what the metrics do not keep; its answer is the result's ``inspected``.
+    With a person at Meshcat the time limit counts from their first input (waiting up to
+    ``input_wait_s`` s for it), and Esc (the Stop button) ends the trial as a stop by the user
+    (``stopped_by_user``). ``before_start``, if given, is called once the diagram is built (its
+    Meshcat scene drawn) and before the simulation starts: e.g. to wait for a browser.
     """
-    trial = build_diagram(scenario, condition, meshcat, video_path)
+    trial = build_diagram(scenario, condition, meshcat, video_path, input_wait_s)
     station = trial.station
     simulator = Simulator(trial.diagram)
     context = simulator.get_mutable_context()
@@ -112,9 +117,18 @@ def run_trial(scenario: Scenario, condition: str = "teleop", meshcat: Meshcat | 
         def current_goal() -> int:
             return trial.true_goal
     outcome = {"success_time": None, "diverged": False}
+    # A person's clock may start up to input_wait_s late: the simulation runs that much longer.
+    end_time = scenario.duration + (input_wait_s if trial.clock is not None else 0.0)
+    time_left = None
+    if trial.clock is not None:
+        clock_context = trial.clock.GetMyContextFromRoot(context)
+        time_left_port = trial.clock.GetOutputPort("time_left")
+
+        def time_left() -> float:
+            return float(time_left_port.Eval(clock_context)[0])
     line = ProgressLine(
-        "trial", scenario.duration, delay=2.0,
-        describe=lambda t, wall: f"{t:.1f}/{scenario.duration:g} s simulated, "
+        "trial", end_time, delay=2.0,
+        describe=lambda t, wall: f"{t:.1f}/{end_time:g} s simulated, "
                                  f"{t / max(wall, 1e-9):.2f}x real time") if progress else None
 
     def monitor(root_context: Context) -> EventStatus:
@@ -130,17 +144,22 @@ def run_trial(scenario: Scenario, condition: str = "teleop", meshcat: Meshcat | 
                    scenario.success_distance, scenario.success_angle):
             outcome["success_time"] = root_context.get_time()
             return EventStatus.ReachedTermination(trial.diagram, "the hand reached its goal")
+        if time_left is not None and time_left() <= 0.0:
+            return EventStatus.ReachedTermination(trial.diagram, "the time is up")
         return EventStatus.Succeeded()
 
     simulator.set_monitor(monitor)
     simulator.set_target_realtime_rate(realtime_rate)
+    if before_start is not None:
+        trial.diagram.ForcedPublish(context)  # the scene as it starts, for the page
+        before_start()
     if trial.visualizer is not None:
         trial.visualizer.StartRecording()
     wall_start = time.perf_counter()
     with _counting_diff_ik_statuses() as diff_ik_statuses:
         simulator.Initialize()
         try:
-            simulator.AdvanceTo(scenario.duration)
+            simulator.AdvanceTo(end_time)
         finally:
             if line is not None:
                 line.close()
@@ -176,6 +195,8 @@ def run_trial(scenario: Scenario, condition: str = "teleop", meshcat: Meshcat | 
         "sim_time_s": context.get_time(),
         "wall_time_s": wall_time,
         "diverged": outcome["diverged"],
+        # A person at Meshcat pressed Esc (the Stop button): the trial ended there.
+        "stopped_by_user": stopped_by_user(user_system, user_context),
         "rejected_joystick_samples": int(rejected),
         # The arm held back (by contact) so far that differential IK restarted from it, and
         # how often differential IK changed to a failing status.
@@ -210,6 +231,14 @@ def run_trial(scenario: Scenario, condition: str = "teleop", meshcat: Meshcat | 
     inspected = (None if inspect is None
                  else inspect(trial, context, final_goal, outcome["success_time"]))
     return TrialResult(metrics, header, trace, video, episode, inspected)
+
+
+def stopped_by_user(user_system, user_context: Context) -> bool:
+    """Whether the user stopped the trial (a Meshcat user's ``stop``; simulated users never
+    do)."""
+    if not user_system.HasOutputPort("stop"):
+        return False
+    return bool(user_system.GetOutputPort("stop").Eval(user_context)[0] > 0.5)
 
 
 def joint_limit_metrics(monitor: JointLimitMonitor, root_context: Context) -> dict:

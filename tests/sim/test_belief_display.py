@@ -13,13 +13,15 @@ from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_sa.sim.display_math import (
+    NUMBER_PLACES,
     arrow_parts,
     arrow_rotation,
     bar_height,
     belief_color,
+    belief_digits,
     srgb_to_linear,
 )
-from drake_sa.sim.systems.belief_display import BAR_GAP, HEAD_LENGTH, BeliefDisplay
+from drake_sa.sim.systems.belief_display import BAR_GAP, BAR_WIDTH, HEAD_LENGTH, BeliefDisplay
 from tests.support.meshcat_msgpack import animations as _animations
 from tests.support.meshcat_msgpack import property_of, transform_of
 
@@ -194,6 +196,33 @@ def test_still_command_hides_its_arrow(meshcat):
     assert property_of(meshcat, "belief/V_WE_assist", "visible") is False
 
 
+@pytest.mark.parametrize("p, digits", [(0.42, ("0", "4", "2")), (1.0, ("1", "0", "0")),
+                                       (0.999, ("1", "0", "0")), (-0.1, ("0", "0", "0")),
+                                       (0.05, ("0", "0", "5")), (np.nan, None)])
+def test_belief_digits(p, digits):
+    assert belief_digits(p) == digits
+
+
+def test_labels_name_each_bar_and_write_its_probability(meshcat):
+    dut = BeliefDisplay(meshcat, NAMES, P_WO)
+    _publish(dut, [0.2, 0.7, 0.1], [0.3, 0.0, 0.4], [0.1, 0.0, 0.0], [0.0, 0.0, 0.0])
+    for goal, shown in enumerate(("0.20", "0.70", "0.10")):
+        assert meshcat.HasPath(f"{dut.label_path(goal)}/name")
+        for place, characters in enumerate(NUMBER_PLACES):
+            for character in characters:
+                visible = property_of(meshcat, dut.glyph_path(goal, place, character),
+                                      "visible")
+                assert visible is (character == shown[[0, 2, 3][place]]), (goal, place)
+    # Beside the bar (to its right as the camera sees it), a little above the bar's base.
+    label = transform_of(meshcat, dut.label_path(1))
+    bar = P_WO[1] + [0, 0, BAR_GAP]
+    assert 0.02 < label[2, 3] - bar[2] < 0.06
+    assert np.linalg.norm(label[:2, 3] - bar[:2]) > BAR_WIDTH / 2 + 0.01
+    assert not meshcat.HasPath("nolabels/labels")
+    BeliefDisplay(meshcat, NAMES, P_WO, prefix="nolabels", labels=False)
+    assert meshcat.HasPath("nolabels/bars") and not meshcat.HasPath("nolabels/labels")
+
+
 def test_custom_prefix(meshcat):
     dut = BeliefDisplay(meshcat, NAMES, P_WO, prefix="shared/belief")
     _publish(dut, [0.2, 0.7, 0.1], [0.3, 0.0, 0.4], [0.1, 0.0, 0.0], [0.0, 0.0, 0.0])
@@ -240,3 +269,14 @@ def test_animates_in_a_visualizer_recording(meshcat):
     assert [v for _, v in tracks["/drake/belief/V_WE_user"][".visible"]] == [True] * len(times)
     assert [v for _, v in tracks["/drake/belief/V_WE_assist"][".visible"]] == [False] * len(times)
     assert ".position" in tracks["/drake/belief/V_WE_user"]
+    # The mug's label counts down 1.00, 0.75, 0.50, 0.25, 0.00; a glyph's visibility has a
+    # keyframe where it changes only (and at the start).
+    def visible(place, character):
+        return tracks[f"/drake/belief/labels/mug/digit{place}/{character}"][".visible"]
+
+    def at(*changes):
+        return [(int(np.floor(t * fps + 1e-9)), value) for t, value in changes]
+    assert visible(0, "1") == at((0.0, True), (0.05, False))
+    assert visible(2, "5") == at((0.0, False), (0.05, True), (0.1, False), (0.15, True),
+                                 (0.2, False))
+    assert visible(1, "9") == at((0.0, False))

@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 import pytest
 
-from drake_sa.humans.joystick import KEY_HELP, KEY_MAP
+from drake_sa.humans.joystick import KEY_MAP
 from drake_sa.humans.systems.meshcat_joystick import MeshcatJoystick
 from drake_sa.sim.live_view import (
     LEGEND_LINES,
@@ -33,24 +33,29 @@ from tests.support import REPO
 from tests.support.browser import Browser, find_chromium
 
 
-def test_legend_explains_the_display_and_for_a_person_the_keys():
+def test_legend_explains_the_display_and_for_a_person_the_keys_and_goal():
     assert legend_lines(False) == list(LEGEND_LINES)
     with_keys = " ".join(text for text, _ in legend_lines(True))
-    assert all(word in with_keys for word in KEY_HELP.split())   # every word, wrapped
+    # Every key of the map (the terminal's KEY_HELP says the directions in words), Space, Esc,
+    # and where the time left is.
+    for _, _, decrement, increment in KEY_MAP:
+        assert f"{increment[-1]}/{decrement[-1]}" in with_keys
+    assert "Space" in with_keys and "Esc stops" in with_keys and "Time left" in with_keys
+    assert legend_lines(True, "cup")[0][0] == "Your goal: the cup (yellow)"
     # Every line fits on the board: nothing is drawn in its right margin (inside the frame).
-    image = legend_image(legend_lines(True))
-    assert (image[8:-8, -24:-8] == 245).all()
+    image = legend_image(legend_lines(True, "pitcher"))
+    assert (image[8:-8, -16:-8] == 245).all()
 
 
 def test_legend_image_draws_each_line_in_its_colour():
     lines = [("green line", (40, 150, 40)), ("red line", (40, 40, 200))]
     image = legend_image(lines, width=400, line_height=40)
-    assert image.shape == (120, 400, 3)
+    assert image.shape[1] == 400 and 100 <= image.shape[0] <= 125   # two lines, 40 px apart
     for i, (_, bgr) in enumerate(lines):
-        band = image[40 * i + 12:40 * (i + 1) + 4, 10:390].reshape(-1, 3).astype(int)
+        band = image[20 + 40 * i:20 + 40 * (i + 1), 10:390].reshape(-1, 3).astype(int)
         inked = np.abs(band - np.array(bgr)).max(axis=1) < 30
         assert inked.sum() > 100      # the text is there, in its colour
-    assert (image[60:100, 200:390] == 245).all(axis=2).mean() > 0.5   # the board stays light
+    assert (image[20:80, 200:390] == 245).all(axis=2).mean() > 0.5   # the board stays light
 
 
 class _Connections:

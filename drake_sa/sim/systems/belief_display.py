@@ -11,13 +11,16 @@ from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.framework import Context, EventStatus, LeafSystem
 
 from drake_sa.sim.display_math import (
+    NUMBER_PLACES,
     arrow_parts,
     arrow_rotation,
     bar_height,
     belief_color,
+    belief_digits,
     checked_goal_markers,
     srgb_to_linear,
 )
+from drake_sa.sim.live_view import board_object, facing, text_board
 
 #: Size of a bar's square cross-section [m].
 BAR_WIDTH = 0.03
@@ -28,6 +31,13 @@ HEAD_RADIUS = 0.012
 HEAD_LENGTH = 0.03
 USER_COLOR = Rgba(0.10, 0.75, 0.20, 1.0)
 ASSIST_COLOR = Rgba(0.85, 0.10, 0.10, 1.0)
+
+#: A label beside each bar, facing the camera: the object's name over its probability, each
+#: line this tall [m], a number's glyphs this wide; its centre this high above the bar's base.
+LABEL_LINE = 0.036
+LABEL_GLYPH = 0.022
+LABEL_LIFT = 0.045
+LABEL_COLOR = (40, 40, 40)  # BGR
 
 # Scales are never exactly zero: a singular matrix makes three.js compute NaN normals. A bar at
 # p = 0 thus stays a 1 mm sliver, which also shows that the goal exists.
@@ -63,11 +73,19 @@ class BeliefDisplay(LeafSystem):
     ``MeshcatVisualizer.StartRecording()``) the bars and arrows animate in the saved HTML too.
     Everything lives under ``/drake/{prefix}``: ``bars/{goal}`` (placed above the goal) and
     ``V_WE_user``, ``V_WE_assist`` (placed at the hand, +z along the velocity).
+
+    With ``labels``, beside each bar a label facing the camera names the object and writes its
+    probability to two decimals (``labels/{goal}``). Meshcat animates properties but not
+    textures, so the number is built from glyph boards, one per digit a place can show
+    (:data:`~drake_sa.sim.display_math.NUMBER_PLACES`), of which the publish shows one per
+    place: the recording plays the numbers too. A glyph's visibility is sent when it changes
+    (and all of them at initialization), so the recording holds a keyframe per change, not per
+    publish for each of the 23 glyphs of each goal.
     """
 
     def __init__(self, meshcat: Meshcat, goal_names: Sequence[str], p_WO: np.ndarray,
                  period: float = 0.05, prefix: str = "belief", *, max_height: float = 0.15,
-                 arrow_scale: float = 1.0, min_speed: float = 1e-3):
+                 arrow_scale: float = 1.0, min_speed: float = 1e-3, labels: bool = True):
         super().__init__()
         self._meshcat = meshcat
         self._names, self._p_WO = checked_goal_markers(goal_names, p_WO)
@@ -78,6 +96,10 @@ class BeliefDisplay(LeafSystem):
         self._max_height = max_height
         self._arrow_scale = arrow_scale
         self._min_speed = min_speed
+        self._labels = labels
+        # The digits each goal's label shows in Meshcat now (a cache of what was sent, so that
+        # only changes are sent; not state of the system: it only mirrors the page).
+        self._shown: dict[int, tuple[str, str, str] | None] = {}
 
         self._belief_input = self.DeclareVectorInputPort("belief", len(self._names))
         self._X_WE_input = self.DeclareAbstractInputPort(
@@ -101,6 +123,14 @@ class BeliefDisplay(LeafSystem):
         """The node whose ``scale`` [1, 1, height] stretches the unit-height bar."""
         return f"{self.bar_path(goal)}/bar"
 
+    def label_path(self, goal: int) -> str:
+        """The node of the label beside ``goal``'s bar (placed facing the camera)."""
+        return f"{self._prefix}/labels/{self._names[goal]}"
+
+    def glyph_path(self, goal: int, place: int, character: str) -> str:
+        """The board of ``character`` in digit ``place`` (0, 1, 2 of "d.dd") of a label."""
+        return f"{self.label_path(goal)}/digit{place}/{character}"
+
     def arrow_path(self, which: str) -> str:
         """The arrow node for ``which`` in ("V_WE_user", "V_WE_assist"): at the hand, +z along v."""
         return f"{self._prefix}/{which}"
@@ -118,6 +148,9 @@ class BeliefDisplay(LeafSystem):
             box = f"{self.bar_scale_path(i)}/box"
             mc.SetObject(box, Box(BAR_WIDTH, BAR_WIDTH, 1.0), Rgba(*belief_color(0.0)))
             mc.SetTransform(box, RigidTransform([0.0, 0.0, 0.5]))
+        if self._labels:
+            for i in range(len(self._names)):
+                self._set_label(i)
         for which, rgba in (("V_WE_user", USER_COLOR), ("V_WE_assist", ASSIST_COLOR)):
             path = self.arrow_path(which)
             mc.SetObject(f"{path}/shaft/cylinder", Cylinder(SHAFT_RADIUS, 1.0), rgba)
@@ -126,11 +159,57 @@ class BeliefDisplay(LeafSystem):
                          rgba)
             mc.SetProperty(path, "visible", False)
 
+    def _set_label(self, goal: int) -> None:
+        """The label's boards: the name on top, "d.dd" under it, every digit's glyph hidden."""
+        mc = self._meshcat
+        name, label = self._names[goal], self.label_path(goal)
+        base = self._p_WO[goal] + [0.0, 0.0, BAR_GAP + LABEL_LIFT]
+        R = facing()
+        name_image = text_board(name, LABEL_COLOR)
+        name_width = LABEL_LINE * name_image.shape[1] / name_image.shape[0]
+        # Beside the bar, to its right as the camera sees it, its left edge clear of the bar.
+        width = max(name_width, 4 * LABEL_GLYPH)
+        mc.SetTransform(label, RigidTransform(
+            R, base + R.col(0) * (BAR_WIDTH / 2 + 0.006 + width / 2)))
+        board_object(mc, f"{label}/name", name_image, name_width)
+        mc.SetTransform(f"{label}/name", RigidTransform([0.0, 0.0, LABEL_LINE / 2]))
+        # "d.dd": the point (half a glyph wide) is fixed; each digit place holds a glyph per
+        # character it can show.
+        xs = np.array([-1.25, -0.5, 0.25, 1.25]) * LABEL_GLYPH
+        row = -LABEL_LINE / 2
+        board_object(mc, f"{label}/point", _glyph_image(".", 15), LABEL_GLYPH / 2)
+        mc.SetTransform(f"{label}/point", RigidTransform([xs[1], 0.0, row]))
+        for place, x in zip(range(3), xs[[0, 2, 3]]):
+            for character in NUMBER_PLACES[place]:
+                path = self.glyph_path(goal, place, character)
+                board_object(mc, path, _glyph_image(character), LABEL_GLYPH)
+                mc.SetTransform(path, RigidTransform([x, 0.0, row]))
+                mc.SetProperty(path, "visible", False)
+        self._shown.pop(goal, None)
+
+    def _draw_label(self, goal: int, probability: float, t: float) -> None:
+        """Shows the glyphs of ``probability``'s digits; sends only those that change (all of
+        them the first time)."""
+        digits = belief_digits(probability)
+        first = goal not in self._shown
+        before = self._shown.get(goal)
+        if not first and digits == before:
+            return
+        for place, characters in enumerate(NUMBER_PLACES):
+            for character in characters:
+                now = digits is not None and digits[place] == character
+                was = before is not None and before[place] == character
+                if first or now != was:
+                    self._meshcat.SetProperty(self.glyph_path(goal, place, character),
+                                              "visible", now, t)
+        self._shown[goal] = digits
+
     def _initialize(self, context: Context) -> EventStatus:
         # Someone may have cleared the scene since construction (e.g. Meshcat.Delete() between
         # trials that share one Meshcat): put the geometry back before drawing.
         if not self._meshcat.HasPath(f"{self.bar_scale_path(0)}/box"):
             self._set_objects()
+        self._shown.clear()  # a new run: every glyph's visibility is sent again
         return self._draw(context)
 
     def _draw(self, context: Context) -> EventStatus:
@@ -138,6 +217,8 @@ class BeliefDisplay(LeafSystem):
         belief = self._belief_input.Eval(context)
         for i, p in enumerate(belief):
             self._draw_bar(i, p, t)
+            if self._labels:
+                self._draw_label(i, p, t)
         p_WE = self._X_WE_input.Eval(context).translation()
         for which in ("V_WE_user", "V_WE_assist"):
             v = np.asarray(self.GetInputPort(which).Eval(context))[3:]
@@ -172,3 +253,8 @@ class BeliefDisplay(LeafSystem):
         mc.SetTransform(f"{path}/head", RigidTransform(_R_HEAD, [0.0, 0.0, length]), t)
         head_scale = max(head_scale, _MIN_SCALE)
         mc.SetProperty(f"{path}/head/cone", "scale", [head_scale] * 3, t)
+
+
+def _glyph_image(character: str, width: int = 29) -> np.ndarray:
+    """A number glyph's board: ``character`` dark on the light board, every digit as wide."""
+    return text_board(character, LABEL_COLOR, height=48, width=width)
