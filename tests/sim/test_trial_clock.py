@@ -65,17 +65,17 @@ def test_a_persons_trial_runs_its_time_from_their_first_input():
     meshcat = Meshcat()
     logging.disable(logging.WARNING)
     try:
-        # Nobody at the keys: the 0.5 s limit waits 3 s for an input, then runs anyway.
-        result = run_trial(_person(0.5), "shared", meshcat, input_wait_s=3.0,
+        # Nobody at the keys: the 0.3 s limit waits 1 s for an input, then runs anyway.
+        result = run_trial(_person(0.3), "shared", meshcat, input_wait_s=1.0,
                            before_start=lambda: None, inspect=lambda trial, context, *_:
                            trial.clock.GetOutputPort("start_time").Eval(
                                trial.clock.GetMyContextFromRoot(context))[0])
     finally:
         logging.disable(logging.NOTSET)
-    # The clock started when the wait was over, 3.0 s, and the trial ended 0.5 s on (it ended
-    # at 0.5 s before: the time a person needs to find the keys counted against them).
-    assert result.inspected == pytest.approx(3.0)
-    assert result.metrics["sim_time_s"] == pytest.approx(3.5, abs=0.03)
+    # The clock started when the wait was over, 1.0 s, and the trial ended 0.3 s on (it ended
+    # at 0.3 s before: the time a person needs to find the keys counted against them).
+    assert result.inspected == pytest.approx(1.0)
+    assert result.metrics["sim_time_s"] == pytest.approx(1.3, abs=0.03)
     assert result.metrics["stopped_by_user"] is False and not result.metrics["success"]
 
 

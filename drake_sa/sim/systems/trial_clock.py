@@ -11,9 +11,13 @@ from pydrake.systems.framework import Context, DiscreteValues, EventStatus, Leaf
 
 from drake_sa.sim.systems.assistance_gate import engaged
 
-#: The Meshcat panel's read-out of the time left (a slider the clock sets; Drake's Meshcat has
-#: controls but no text element, and a slider shows its value).
-TIME_LEFT_SLIDER = "Time left [s]"
+#: The Meshcat panel's read-out of the time left in seconds (a slider the clock sets; Drake's
+#: Meshcat has controls but no text element, and a slider shows its value). Short: the panel
+#: cuts a label at about a dozen characters.
+TIME_LEFT_SLIDER = "Time left"
+#: How often the read-out is refreshed [s]: it shows tenths of a second, and each refresh is
+#: a message to every page (a loaded page fell seconds behind at one per control tick).
+SHOW_PERIOD = 0.1
 
 
 def clock_start(start: float, t: float, V_user: np.ndarray, wait: float) -> float:
@@ -40,7 +44,7 @@ class TrialClock(LeafSystem):
     their first input (:class:`~drake_sa.sim.systems.assistance_gate.AssistanceGate`), and so
     does this clock: it starts at the first control tick at which the user's twist is an input,
     or after ``wait`` s without one. The trial ends once ``time_left`` reaches 0 (trial.py's
-    monitor). With a ``meshcat``, every ``period`` it sets the panel's
+    monitor). With a ``meshcat``, every :data:`SHOW_PERIOD` it sets the panel's
     :data:`TIME_LEFT_SLIDER` to the time left (``duration`` until the clock starts).
 
     .. pydrake_system::
@@ -73,7 +77,7 @@ class TrialClock(LeafSystem):
             if TIME_LEFT_SLIDER in meshcat.GetSliderNames():
                 meshcat.DeleteSlider(TIME_LEFT_SLIDER)
             meshcat.AddSlider(TIME_LEFT_SLIDER, 0.0, self._duration, 0.1, self._duration)
-            self.DeclarePeriodicPublishEvent(period, 0.0, self._show)
+            self.DeclarePeriodicPublishEvent(SHOW_PERIOD, 0.0, self._show)
             self.DeclareForcedPublishEvent(self._show)
 
     def delete_controls(self) -> None:
