@@ -90,7 +90,8 @@ def run_trial(scenario: Scenario, condition: str = "teleop", meshcat: Meshcat | 
     """Simulates one trial until success or the time limit and returns its metrics and trace.
 
     ``progress`` reports simulated time, the real-time factor and an ETA on standard error
-    once the run has taken two seconds (short runs print nothing). ``inspect``, called with the
+    once the run has taken two seconds (short runs print nothing; a person's trial, whose end
+    is not known, shows its time left on the page instead). ``inspect``, called with the
     trial, its finished context, the final goal's index and the success time (None without
     one), reads what the metrics do not keep; its answer is the result's ``inspected``.
     With a person at Meshcat the time limit counts from their first input (waiting up to
@@ -126,10 +127,13 @@ def run_trial(scenario: Scenario, condition: str = "teleop", meshcat: Meshcat | 
 
         def time_left() -> float:
             return float(time_left_port.Eval(clock_context)[0])
+    # A person's trial has no known end (it waits for their first input); the page shows its
+    # time left instead.
     line = ProgressLine(
-        "trial", end_time, delay=2.0,
-        describe=lambda t, wall: f"{t:.1f}/{end_time:g} s simulated, "
-                                 f"{t / max(wall, 1e-9):.2f}x real time") if progress else None
+        "trial", scenario.duration, delay=2.0,
+        describe=lambda t, wall: f"{t:.1f}/{scenario.duration:g} s simulated, "
+                                 f"{t / max(wall, 1e-9):.2f}x real time"
+    ) if progress and trial.clock is None else None
 
     def monitor(root_context: Context) -> EventStatus:
         if line is not None:
