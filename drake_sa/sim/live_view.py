@@ -85,20 +85,21 @@ def legend_image(lines: Sequence[tuple[str, tuple[int, int, int]]], width: int |
     return image
 
 
-def _write_board(folder: Path, image: np.ndarray, width_m: float) -> Path:
-    """An OBJ quad in its local x–z plane (facing −y), textured with ``image``."""
+def _write_board(folder: Path, image: np.ndarray, width_m: float, name: str = "legend") -> Path:
+    """An OBJ quad in its local x–z plane (facing −y), textured with ``image``: ``name``.obj,
+    .mtl and .png in ``folder``."""
     h, w = image.shape[:2]
     half_w, half_h = width_m / 2, width_m * h / w / 2
-    cv2.imwrite(str(folder / "legend.png"), image)
-    (folder / "legend.mtl").write_text(
-        "newmtl legend\nKa 1 1 1\nKd 1 1 1\nKs 0 0 0\nmap_Kd legend.png\n")
-    (folder / "legend.obj").write_text(
-        "mtllib legend.mtl\nusemtl legend\n"
+    cv2.imwrite(str(folder / f"{name}.png"), image)
+    (folder / f"{name}.mtl").write_text(
+        f"newmtl {name}\nKa 1 1 1\nKd 1 1 1\nKs 0 0 0\nmap_Kd {name}.png\n")
+    (folder / f"{name}.obj").write_text(
+        f"mtllib {name}.mtl\nusemtl {name}\n"
         f"v {-half_w} 0 {-half_h}\nv {half_w} 0 {-half_h}\n"
         f"v {half_w} 0 {half_h}\nv {-half_w} 0 {half_h}\n"
         "vt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nvn 0 -1 0\n"
         "f 1/1/1 2/2/1 3/3/1\nf 1/1/1 3/3/1 4/4/1\n")
-    return folder / "legend.obj"
+    return folder / f"{name}.obj"
 
 
 def facing(camera: np.ndarray = CAMERA_POSITION, target: np.ndarray = CAMERA_TARGET
@@ -115,10 +116,20 @@ def facing(camera: np.ndarray = CAMERA_POSITION, target: np.ndarray = CAMERA_TAR
     return RotationMatrix(np.column_stack([np.cross(y, z), y, z]))
 
 
-def board_object(meshcat: Meshcat, path: str, image: np.ndarray, width_m: float) -> None:
-    """A board showing ``image`` (BGR), ``width_m`` wide, at ``path`` (placed by the caller)."""
-    with tempfile.TemporaryDirectory() as folder:  # Meshcat reads the files when set
-        meshcat.SetObject(path, Mesh(str(_write_board(Path(folder), image, width_m))))
+def board_object(meshcat: Meshcat, path: str, image: np.ndarray, width_m: float,
+                 folder: Path | None = None) -> None:
+    """A board showing ``image`` (BGR), ``width_m`` wide, at ``path`` (placed by the caller).
+
+    Its files go to ``folder`` (a temporary one of its own without): a caller setting many
+    boards passes one, since making and removing a folder per board cost 4 ms each on a busy
+    disk (0.4 s for the belief labels' 96).
+    """
+    if folder is None:
+        with tempfile.TemporaryDirectory() as own:  # Meshcat reads the files when set
+            board_object(meshcat, path, image, width_m, Path(own))
+        return
+    name = "board_" + "".join(c if c.isalnum() else "_" for c in path)
+    meshcat.SetObject(path, Mesh(str(_write_board(folder, image, width_m, name))))
 
 
 def set_board(meshcat: Meshcat, path: str, image: np.ndarray, width_m: float,

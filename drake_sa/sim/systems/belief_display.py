@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import tempfile
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -80,7 +82,7 @@ class BeliefDisplay(LeafSystem):
     (:data:`~drake_sa.sim.display_math.NUMBER_PLACES`), of which the publish shows one per
     place: the recording plays the numbers too. A glyph's visibility is sent when it changes
     (and all of them at initialization), so the recording holds a keyframe per change, not per
-    publish for each of the 23 glyphs of each goal.
+    publish for each of the 22 digit glyphs of each goal.
     """
 
     def __init__(self, meshcat: Meshcat, goal_names: Sequence[str], p_WO: np.ndarray,
@@ -149,8 +151,9 @@ class BeliefDisplay(LeafSystem):
             mc.SetObject(box, Box(BAR_WIDTH, BAR_WIDTH, 1.0), Rgba(*belief_color(0.0)))
             mc.SetTransform(box, RigidTransform([0.0, 0.0, 0.5]))
         if self._labels:
-            for i in range(len(self._names)):
-                self._set_label(i)
+            with tempfile.TemporaryDirectory() as folder:  # Meshcat reads the files when set
+                for i in range(len(self._names)):
+                    self._set_label(i, Path(folder))
         for which, rgba in (("V_WE_user", USER_COLOR), ("V_WE_assist", ASSIST_COLOR)):
             path = self.arrow_path(which)
             mc.SetObject(f"{path}/shaft/cylinder", Cylinder(SHAFT_RADIUS, 1.0), rgba)
@@ -159,7 +162,7 @@ class BeliefDisplay(LeafSystem):
                          rgba)
             mc.SetProperty(path, "visible", False)
 
-    def _set_label(self, goal: int) -> None:
+    def _set_label(self, goal: int, folder: Path) -> None:
         """The label's boards: the name on top, "d.dd" under it, every digit's glyph hidden."""
         mc = self._meshcat
         name, label = self._names[goal], self.label_path(goal)
@@ -171,18 +174,18 @@ class BeliefDisplay(LeafSystem):
         width = max(name_width, 4 * LABEL_GLYPH)
         mc.SetTransform(label, RigidTransform(
             R, base + R.col(0) * (BAR_WIDTH / 2 + 0.006 + width / 2)))
-        board_object(mc, f"{label}/name", name_image, name_width)
+        board_object(mc, f"{label}/name", name_image, name_width, folder)
         mc.SetTransform(f"{label}/name", RigidTransform([0.0, 0.0, LABEL_LINE / 2]))
         # "d.dd": the point (half a glyph wide) is fixed; each digit place holds a glyph per
         # character it can show.
         xs = np.array([-1.25, -0.5, 0.25, 1.25]) * LABEL_GLYPH
         row = -LABEL_LINE / 2
-        board_object(mc, f"{label}/point", _glyph_image(".", 15), LABEL_GLYPH / 2)
+        board_object(mc, f"{label}/point", _glyph_image(".", 15), LABEL_GLYPH / 2, folder)
         mc.SetTransform(f"{label}/point", RigidTransform([xs[1], 0.0, row]))
         for place, x in zip(range(3), xs[[0, 2, 3]]):
             for character in NUMBER_PLACES[place]:
                 path = self.glyph_path(goal, place, character)
-                board_object(mc, path, _glyph_image(character), LABEL_GLYPH)
+                board_object(mc, path, _glyph_image(character), LABEL_GLYPH, folder)
                 mc.SetTransform(path, RigidTransform([x, 0.0, row]))
                 mc.SetProperty(path, "visible", False)
         self._shown.pop(goal, None)
