@@ -339,6 +339,8 @@ COMMANDS: dict[str, Run | Check] = {
     "scripts/study --jobs 2 --no-progress --out runs/s120": Check("120 trials, 4.4 min"),
     "scripts/study --scenario diagrams/harmonic.yaml --conditions shared,shared_gaze,gaze_only "
     "--seed 71": Check("120 trials, 16 min on a shared machine"),
+    "scripts/study --scenario diagrams/harmonic.yaml --conditions shared,shared_gaze,gaze_only "
+    "--seed 83": Check("120 trials, 10-20 min"),
     # --- Speed -----------------------------------------------------------------------------
     "drake-sa bench [--json PATH] [--repeats N]": Check("about 45 s"),
     "drake-sa bench --renderer gl": Check("about 45 s, under an X display (xvfb-run -a)"),
