@@ -341,6 +341,8 @@ COMMANDS: dict[str, Run | Check] = {
     "--seed 71": Check("120 trials, 16 min on a shared machine"),
     "scripts/study --scenario diagrams/harmonic.yaml --conditions shared,shared_gaze,gaze_only "
     "--seed 83": Check("120 trials, 10-20 min"),
+    "scripts/study --scenario diagrams/default.yaml --user-from diagrams/harmonic.yaml "
+    "--conditions gaze_only --seed 83": Check("40 trials, 3 min"),
     # --- Speed -----------------------------------------------------------------------------
     "drake-sa bench [--json PATH] [--repeats N]": Check("about 45 s"),
     "drake-sa bench --renderer gl": Check("about 45 s, under an X display (xvfb-run -a)"),
