@@ -90,6 +90,10 @@ TARGETS = (
     # What the gaze tells, read by two filters of the same kinds as the study's.
     Target("hmm_gaze_stabilization", "gaze-only HMM belief stabilisation fraction, median",
            0.086, "", "IROS 2021 study on HARMONIC: gaze HMM, median 8.6%", (0.05, 0.15)),
+    Target("loop_gaze_stabilization",
+           "the loop's gaze-only belief (the scenario's gaze.filter) stabilisation fraction, "
+           "median", 0.086, "", "IROS 2021 study on HARMONIC: gaze HMM over fixations, median "
+           "8.6%", (0.05, 0.15)),
     Target("aggregate_gaze_stabilization",
            "gaze-only aggregate belief stabilisation fraction, median", 0.32, "",
            "IROS 2021 study on HARMONIC: aggregate gaze, median 32%", (0.22, 0.42)),
@@ -192,7 +196,13 @@ def run_labelled_trial(scenario, condition: str = EYES_CONDITION) -> dict:
         log = trial.logs["gaze_label"].FindLog(context)
         labels, times = log.data()[0].astype(int), log.sample_times()
         if arrival is None:
-            return {"arrival_s": None, "eye_hand_lead_s": None, "episode": None}
+            return {"arrival_s": None, "eye_hand_lead_s": None, "episode": None,
+                    "loop_gaze_stabilization": None}
+        # The gaze belief the trial fused (its own filter, online), up to the arrival.
+        gaze_log = trial.logs["gaze_belief"].FindLog(context)
+        before = gaze_log.sample_times() <= arrival
+        settled = stabilization_time(gaze_log.sample_times()[before],
+                                     gaze_log.data().T[before], goal)
         # Gaze on the table plane up to the contact (gaze_at_contact).
         episode = trial_table_episode(
             trial, context, goal, arrival, name=f"{condition}_seed{scenario.seed}",
@@ -200,7 +210,8 @@ def run_labelled_trial(scenario, condition: str = EYES_CONDITION) -> dict:
                       "description": "simulated gaze and object tops on the table plane (cm); "
                                      "one event: the hand's arrival at its goal"})
         return {"arrival_s": arrival, "eye_hand_lead_s": eye_hand_lead(times, labels, arrival),
-                "episode": episode}
+                "episode": episode,
+                "loop_gaze_stabilization": 1.0 if settled is None else settled / arrival}
 
     result = run_trial(scenario, condition, inspect=eyes)
     m = result.metrics
@@ -251,6 +262,8 @@ def eye_figures(rows: list[dict]) -> dict:
             "no_goal_fixation_trials": (float(np.mean([s == 0.0 for s in shares])) if shares
                                         else math.nan),
             "eye_hand_lead_s": describe(leads),
+            "loop_gaze_stabilization": describe([r["loop_gaze_stabilization"] for r in ok
+                                                 if r.get("loop_gaze_stabilization") is not None]),
             "arrived_without_the_eyes_on_the_goal": sum(
                 1 for r in ok if r["success"] and r["eye_hand_lead_s"] is None)}
 
@@ -444,6 +457,12 @@ def calibration_table(report: dict) -> str:
             f"{_quartiles(eyes['eye_hand_lead_s'], 2, 's')} | {lead.value:.1f} s | "
             f"{lead.source} |",
         ]
+    if eyes is not None and eyes.get("loop_gaze_stabilization", {}).get("n"):
+        loop = TARGET_BY_KEY["loop_gaze_stabilization"]
+        lines.append(f"| {loop.figure} [25%, 75%] ({eyes['condition']}, the trials that "
+                     f"arrived) | {_quartiles(eyes['loop_gaze_stabilization'])} | "
+                     f"{loop.value:.3f} (band {loop.band[0]:.2f}–{loop.band[1]:.2f}) | "
+                     f"{loop.source} |")
     if eyes is not None and eyes.get("gaze_at_contact"):
         for key in GAZE_ONLY_MODELS:
             target, figure = TARGET_BY_KEY[key], eyes["gaze_at_contact"].get(key)

@@ -73,12 +73,16 @@ def test_a_calibration_eye_trial_lands_on_the_goal_before_the_hand_arrives():
     assert row["success"]
     assert row["eye_hand_lead_s"] is not None
     assert DEFAULT_PARAMS.grasp_lead_s - 0.2 <= row["eye_hand_lead_s"] <= 1.0
+    # The loop's own gaze belief settles on the jar at some fraction of the reach, in [0, 1].
+    assert 0.0 <= row["loop_gaze_stabilization"] <= 1.0
 
 
 def test_eye_figures():
     rows = [
-        {"success": True, "goal_fixation_share": 0.2, "eye_hand_lead_s": 0.7, "error": ""},
-        {"success": True, "goal_fixation_share": 0.0, "eye_hand_lead_s": None, "error": ""},
+        {"success": True, "goal_fixation_share": 0.2, "eye_hand_lead_s": 0.7, "error": "",
+         "loop_gaze_stabilization": 0.1},
+        {"success": True, "goal_fixation_share": 0.0, "eye_hand_lead_s": None, "error": "",
+         "loop_gaze_stabilization": 1.0},
         {"success": False, "goal_fixation_share": 0.1, "eye_hand_lead_s": None, "error": ""},
         {"success": True, "goal_fixation_share": 0.3, "eye_hand_lead_s": 0.9, "error": ""},
         {"error": "RuntimeError: boom"},
@@ -89,6 +93,8 @@ def test_eye_figures():
     assert f["no_goal_fixation_trials"] == 0.25
     assert f["eye_hand_lead_s"]["median"] == pytest.approx(0.8)
     assert f["arrived_without_the_eyes_on_the_goal"] == 1
+    assert f["loop_gaze_stabilization"]["n"] == 2
+    assert f["loop_gaze_stabilization"]["median"] == pytest.approx(0.55)
 
 
 # --- One scenario's user on another's layout ---------------------------------------------------
