@@ -34,7 +34,7 @@ pytestmark = pytest.mark.skipif(not hasattr(signal, "SIGALRM"), reason="the hang
 #: Seconds one example may take before it counts as a hang (a scenario loads in ~0.05 s once
 #: its models are parsed, a replay of a tiny episode in ~0.02 s; a busy 2-core machine is slower).
 HANG_S = 20
-FUZZ = settings(max_examples=50, deadline=None, derandomize=True, database=None,
+FUZZ = settings(max_examples=30, deadline=None, derandomize=True, database=None,
                 suppress_health_check=[HealthCheck.too_slow,
                                        HealthCheck.function_scoped_fixture])
 

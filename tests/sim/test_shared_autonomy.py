@@ -1,7 +1,7 @@
 """Closed loop on the default scenario: the belief finds the user's goal and assistance helps.
 
 The simulated user is the default noisy-rational one (drake_sa.humans.joystick_user), the scene the fixed
-default layout, and each of its four objects is the user's goal once.
+default layout, and each of its four objects is the user's goal once under shared autonomy.
 """
 
 import logging
@@ -13,6 +13,9 @@ from drake_sa.sim.trial import run_trial
 
 GOALS = ("jar", "phone", "pitcher", "cup")
 CONDITIONS = ("teleop", "shared", "oracle")
+#: Who is fastest is compared on two goals (the suite's time budget): the jar, reached straight
+#: on, and the pitcher, behind the cup, whose grasp once put the wrist into it (below).
+COMPARED_GOALS = ("jar", "pitcher")
 #: The pitcher was once out of reach of every condition within the time limit: the grasp the
 #: user and the oracle steered for (from the near left) put the wrist 4.1 cm into the cup in
 #: front of it, so the hand pressed on the cup (shoving it 2-8 cm) until the 15 s ran out, with
@@ -38,7 +41,7 @@ def results():
             scenario.user.goal = goal
             scenario.duration = TIME_LIMIT
             scenario.robot.contact_speed_fraction = CONTACT_SPEED_FRACTION
-            for condition in CONDITIONS:
+            for condition in (CONDITIONS if goal in COMPARED_GOALS else ("shared",)):
                 out[goal, condition] = run_trial(scenario, condition).metrics
         return out
     finally:
@@ -53,7 +56,7 @@ def test_shared_autonomy_finds_the_goal_and_succeeds(results, goal):
     assert m["accuracy_at"]["0.75"]
 
 
-@pytest.mark.parametrize("goal", GOALS)
+@pytest.mark.parametrize("goal", COMPARED_GOALS)
 def test_the_oracle_is_fastest(results, goal):
     times = {c: results[goal, c]["completion_time_s"] for c in CONDITIONS}
     assert all(t is not None for t in times.values()), times
