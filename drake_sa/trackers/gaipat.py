@@ -505,6 +505,18 @@ def _order_events(events: CsvTable, ev: _Events, scenes: tuple[np.ndarray, ...],
                         "which order is meant is unclear")
 
 
+def _check_hands(events: CsvTable, ev: _Events) -> None:
+    """A release must be of a block a grasp before it took and no release since let go: else
+    the events are not a record of hands (a grasp lost, or a block id mistyped)."""
+    grasped_on: dict[int, int] = {}
+    for kind, block, line in zip(ev.kinds, ev.ids.tolist(), ev.lines.tolist()):
+        if kind == "grasp":
+            grasped_on[block] = int(line)
+        elif kind == "release" and grasped_on.pop(block, None) is None:
+            raise DataFileError(events.path, int(line), "block_id",
+                                f"a release of block {block}, which no grasp before it took")
+
+
 def is_rectangle(corners: np.ndarray, tol: float = 0.05) -> np.ndarray:
     """Whether 4 corners (..., 4, 2) in order form a rectangle: opposite edges equal within tol
     (same unit) and a right angle (cosine ≤ 1e-3) at corner 1 (...,)."""
@@ -548,6 +560,7 @@ def load_recording(folder: Path | str, names: Sequence[str] | None = None,
     events, ev = _read_events(folder, log)
     corners, level, holding = _read_states(folder, events, ev, log)[2:]
     ev, (corners, level, holding) = _order_events(events, ev, (corners, level, holding), log)
+    _check_hands(events, ev)
     event_ms, kinds, block_ids = ev.ms, ev.kinds, ev.ids
     t0 = float(event_ms[0])
     centres = corners.mean(axis=-2)

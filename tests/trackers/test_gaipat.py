@@ -135,6 +135,14 @@ def test_a_re_grasp_of_a_placed_block_is_not_an_event(tmp_path):
     assert ep.event_object.tolist() == [4, 13]
 
 
+def test_a_release_of_a_block_never_grasped_names_its_line(tmp_path):
+    # DEFAULT_EVENTS with a release of block 9 that no grasp took, on events.csv's line 5.
+    events = DEFAULT_EVENTS[:3] + [(70, "release", "9")] + DEFAULT_EVENTS[3:]
+    with pytest.raises(DataFileError, match=r"events\.csv:5: column 'block_id': a release of "
+                                            r"block 9, which no grasp before it took"):
+        load_recording(write_recording(tmp_path / "P2" / "tb" / "table", events=events))
+
+
 def test_confidence_rules_hand_checked():
     c = combine_confidence(np.array([0.9, 0.9, 0.5, np.nan, 0.3]),
                            np.array([0.7, np.nan, 0.4, np.nan, 0.65]))
