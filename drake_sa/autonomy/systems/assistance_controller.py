@@ -46,10 +46,12 @@ class AssistanceController(LeafSystem):
     The user can always override (``override``, :class:`~drake_sa.autonomy.assistance.
     OverrideParams`; None turns it off): every ``period`` the controller checks whether the
     policy's command keeps less than half of the user's push along it
-    (:func:`~drake_sa.autonomy.assistance.kept_share`) and runs its override clock up or down
-    (held while the user is idle); the command is the user's twist plus ``assistance_share`` of
-    what the policy would add, so a user who keeps pushing against the assistance for 0.8 s
-    drives the arm alone, resting included, until they have pushed with it for a second. The oracle ignores the user by definition and never yields.
+    (:func:`~drake_sa.autonomy.assistance.kept_share`; the push is the user's latest on every
+    axis, :func:`~drake_sa.autonomy.assistance.held_push`) and runs its override clock up or
+    down (held while the user is idle); the command is the user's twist plus
+    ``assistance_share`` of what the policy would add, so a user who keeps pushing against the
+    assistance for 0.8 s drives the arm alone, resting included, until they have pushed with it
+    for a second. The oracle ignores the user by definition and never yields.
 
     .. pydrake_system::
 
