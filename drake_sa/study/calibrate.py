@@ -87,7 +87,8 @@ TARGETS = (
            "HARMONIC (Aronson et al., IROS 2021): 10% of trials"),
     Target("eye_hand_lead_s", "eye–hand lead, median", 0.6, "s",
            "Land & Hayhoe 2001; Hayhoe & Ballard 2005: ~600 ms before the grasp"),
-    # What the gaze tells: replay's two filters of the same kinds as the study's, and the loop's own.
+    # What the gaze tells: replay's two filters of the same kinds as the study's, and the
+    # loop's own.
     Target("hmm_gaze_stabilization", "gaze-only HMM belief stabilisation fraction, median",
            0.086, "", "IROS 2021 study on HARMONIC: gaze HMM, median 8.6%", (0.05, 0.15)),
     Target("loop_gaze_stabilization",
