@@ -317,9 +317,13 @@ def test_a_finger_coming_down_onto_a_taller_neighbour_blocks_a_top_grasp():
     assert hand[facing] == pytest.approx(0.00108 - 0.04, abs=1e-3)
     # The grasps on the far side of the cup stay, the fingers well clear of the jar.
     assert np.all(hand[[0, 1, 7]] > 0.0)
-    # From the side a finger brushing a neighbour shoves it aside: only the wrist counts.
+    # From the side a finger brushing a neighbour shoves it aside: only the wrist counts. A 2 cm
+    # block at (0.75, 0.05), 6 cm tall, stands in finger 1's way into SIDE_FROM_X (x_E = +y:
+    # y 0.022-0.079; y_E = up: z 0.043-0.065; swept along x 0.615-0.783) but 3.4 cm beyond the
+    # wrist's (x to 0.706).
     p_side, R_side = SIDE_FROM_X
-    low_box = box([0.05, 0.05, 0.03], (0.75, 0.07))
-    np.testing.assert_array_equal(hand_way_in_clearances(p_side, R_side, [low_box]),
-                                  way_in_clearances(p_side, R_side, [low_box]))
-    assert FINGER_BOXES_E.shape == (3, 2, 3)
+    block = box([0.02, 0.02, 0.06], (0.75, 0.05))
+    assert way_in_clearances(p_side, R_side, [block], box_E=FINGER_BOXES_E[0])[0, 0] < 0.0
+    wrist = way_in_clearances(p_side, R_side, [block])[0, 0]
+    assert wrist == pytest.approx(0.74 - 0.706, abs=1e-9)
+    assert hand_way_in_clearances(p_side, R_side, [block])[0, 0] == wrist
