@@ -10,7 +10,14 @@ from drake_sa.autonomy.huber import target_distances
 def at_goal(p: np.ndarray, R: np.ndarray, p_WT: np.ndarray, R_WT: np.ndarray,
             max_distance: float, max_angle: float) -> bool:
     """True when the pose is within both tolerances of one and the same target."""
-    d, theta = target_distances(p, R, p_WT, R_WT)
+    p_WT = np.asarray(p_WT, dtype=float).reshape(-1, 3)
+    # A cheap pre-check with a margin (the exact test below decides): the usual case, checked
+    # at every plant step, is a hand far from every target, and needs no rotations.
+    near = np.sum((p_WT - np.asarray(p, dtype=float)) ** 2, axis=1) <= 1.01 * max_distance ** 2
+    if not np.any(near):
+        return False
+    d, theta = target_distances(p, R, p_WT[near], np.asarray(R_WT, dtype=float)
+                                .reshape(-1, 3, 3)[near])
     return bool(np.any((d <= max_distance) & (theta <= max_angle)))
 
 

@@ -5,7 +5,13 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
+from pydrake.systems.framework import (
+    BasicVector,
+    Context,
+    DiscreteValues,
+    LeafSystem,
+    ValueProducer,
+)
 
 #: The reference accelerates each joint at most at this many times its speed limit per second:
 #: from rest to full speed in 0.1 s (6.3 rad/s² for the JACO's large joints, 8.4 for the wrist).
@@ -225,6 +231,11 @@ class ServoReference(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(
             self._period if contact_check_period is None else float(contact_check_period), 0.0,
             self._check_contact)
+        # Both outputs read the reference at the same instant: computed once per context.
+        self._now = self.DeclareCacheEntry(
+            description="reference now", value_producer=ValueProducer(
+                allocate=AbstractValue.Make(object()).Clone, calc=self._calc_reference_now),
+            prerequisites_of_calc={self.all_sources_ticket()})
         self.DeclareVectorOutputPort("desired_state", 2 * n, self._calc_desired_state)
         self.DeclareVectorOutputPort("desired_acceleration", n, self._calc_desired_acceleration)
 
@@ -300,9 +311,12 @@ class ServoReference(LeafSystem):
                                 self._kd, bound)
         return x, ramp_acceleration(start["v"], v1, self._period), limited
 
+    def _calc_reference_now(self, context: Context, value: AbstractValue) -> None:
+        value.set_value(self._reference_now(context))
+
     def _calc_desired_state(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector(self._reference_now(context)[2])
+        output.SetFromVector(self._now.Eval(context)[2])
 
     def _calc_desired_acceleration(self, context: Context, output: BasicVector) -> None:
-        x, acceleration, limited = self._reference_now(context)
+        x, acceleration, limited = self._now.Eval(context)
         output.SetFromVector(servo_acceleration(acceleration, x, limited))
