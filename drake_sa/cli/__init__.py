@@ -17,7 +17,7 @@ import sys
 import typing
 
 import drake_sa
-from drake_sa.cli import bench, calibrate, import_data, replay, simulate, study
+from drake_sa.cli import bench, calibrate, compare, import_data, replay, simulate, study
 from drake_sa.errors import DrakeSaError
 
 
@@ -40,7 +40,7 @@ def make_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"%(prog)s {drake_sa.__version__}")
     parser.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
     subparsers = parser.add_subparsers(dest="command", required=True)
-    for command in (simulate, replay, study, calibrate, bench, import_data):
+    for command in (simulate, replay, study, compare, calibrate, bench, import_data):
         command.add_parser(subparsers)
     return parser
 
