@@ -310,6 +310,11 @@ COMMANDS: dict[str, Run | Check] = {
         "names the subcommand; its help equals drake-sa study's, and the options table is "
         "checked against it", names_only=True),
     "drake-sa study [options]": Check("as scripts/study [options]", names_only=True),
+    "scripts/compare": Check("1,200 trials, about 2 hours"),
+    "scripts/compare [options]": Check("the options are the table's", names_only=True),
+    "drake-sa compare": Check("as scripts/compare"),
+    "scripts/compare --out runs/compare-1225 --page docs/comparison.md": Check(
+        "the comparison page's own command: 1,200 trials"),
     # --- Results: each study takes minutes -------------------------------------------------
     "scripts/study --scenario diagrams/harmonic.yaml --conditions shared,shared_gaze --jobs 2 "
     "--no-progress --out runs/calib_harmonic": Check("80 trials, 5.2 min"),
@@ -450,7 +455,7 @@ def program(command: str) -> tuple[list[str], str | None]:
     if head == "drake-sa":
         sub = w[1] if len(w) > 1 and not w[1].startswith("-") else None
         return (w[:2], f"drake-sa {sub} --help") if sub else (w[:1], "drake-sa --help")
-    if head in ("scripts/simulate", "scripts/study"):
+    if head in ("scripts/simulate", "scripts/study", "scripts/compare"):
         return w[:1], f"drake-sa {head.removeprefix('scripts/')} --help"
     if head in ("scripts/test", "scripts/render-diagrams", "scripts/bench-replay",
                 "scripts/soak"):
@@ -500,7 +505,7 @@ def drake_sa_argv(command: str) -> list[str] | None:
     head = w[0].removeprefix(".venv/bin/")
     if head == "drake-sa":
         argv = w[1:]
-    elif head in ("scripts/simulate", "scripts/study"):
+    elif head in ("scripts/simulate", "scripts/study", "scripts/compare"):
         argv = [head.removeprefix("scripts/"), *w[1:]]
     else:
         return None
@@ -526,7 +531,7 @@ def test_drake_sa_parses_it(command):
             assert (REPO / value).is_file(), f"{command!r}: no scenario {value}"
 
 
-@pytest.mark.parametrize("script", ["simulate", "study"])
+@pytest.mark.parametrize("script", ["simulate", "study", "compare"])
 def test_scripts_are_the_subcommands(script):
     """"`scripts/simulate [options]` is `drake-sa simulate [options]`" (and study)."""
     assert help_text(f"scripts/{script} --help") == help_text(f"drake-sa {script} --help")

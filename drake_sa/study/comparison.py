@@ -6,7 +6,7 @@ the all-axes joystick and once with Kinova's modal one (a sweep of ``modal``). E
 HARMONIC's calibrated user (``diagrams/harmonic.yaml``'s ``user:`` block), so the layouts differ
 in the table alone. The results page, :func:`comparison_page`, is made from the three studies'
 ``summary.json`` and nothing else: the paired differences with their bootstrap intervals are the
-studies' own.
+studies' own. (Drake is imported only to run, so that ``drake-sa compare --help`` stays quick.)
 """
 
 from __future__ import annotations
@@ -20,7 +20,6 @@ from pathlib import Path
 
 from drake_sa.common.paths import DIAGRAMS_DIR
 from drake_sa.sim.conditions import REFERENCE_CONDITION
-from drake_sa.study.plan import StudyConfig, check_study, parse_sweep
 
 #: The paper's three conditions, the eyes alone and linear blending.
 CONDITIONS = ("teleop", "shared", "shared_gaze", "gaze_only", "blend")
@@ -43,10 +42,11 @@ PACKAGES = ("drake", "numpy", "opencv-python-headless")
 
 def layout_config(layout: str, out: Path, users: int = 10, scenes: int = 4, seed: int = SEED,
                   duration: float | None = None,
-                  conditions: tuple[str, ...] = CONDITIONS) -> StudyConfig:
+                  conditions: tuple[str, ...] = CONDITIONS):
     """The study of one layout; a layout other than :data:`USER_LAYOUT` runs that one's user,
     from a merged scenario written into ``out`` (``<layout>+user-of-harmonic.yaml``)."""
     from drake_sa.study.calibrate import scenario_with_user_of
+    from drake_sa.study.plan import StudyConfig, parse_sweep
 
     scenario = DIAGRAMS_DIR / f"{layout}.yaml"
     if not scenario.is_file():
@@ -67,6 +67,7 @@ def run_comparison(out: Path, layouts: tuple[str, ...] = LAYOUTS, users: int = 1
     ``out/comparison.json``; returns the studies' summaries by layout. With ``resume`` a layout whose folder holds an
     interrupted run goes on from it (:func:`~drake_sa.study.run.run_study`). Every layout's
     scenario is checked before the first trial runs."""
+    from drake_sa.study.plan import check_study
     from drake_sa.study.run import JOURNAL, run_study
 
     configs = {layout: layout_config(layout, out / layout, users, scenes, seed, duration,
