@@ -136,3 +136,20 @@ def nonempty_path(text: str) -> Path:
 #: Options shared by several commands.
 SEED = integer(Range(0, MAX_SEED, integer=True))
 DURATION = number(DURATION_RANGE)
+
+
+#: --set's help, the same on simulate and study.
+SET_HELP = ("set one scenario key for this run, as in the file (repeatable): e.g. --set "
+            "user.modal=true --set gaze.user.goal_fixation_share=0.3; the keys, their defaults "
+            "and ranges are docs/scenario.md")
+
+
+def setting(text: str):
+    """An argparse type for --set KEY=VALUE (:func:`drake_sa.sim.scenario.parse_setting`; its
+    range is checked with the scenario)."""
+    from drake_sa.sim.scenario import parse_setting
+
+    try:
+        return parse_setting(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e).removeprefix("--set ")) from None

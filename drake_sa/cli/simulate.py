@@ -5,7 +5,15 @@ from __future__ import annotations
 import argparse
 import sys
 
-from drake_sa.cli.outputs import DURATION, SEED, check_out_dir, default_out_dir, nonempty_path
+from drake_sa.cli.outputs import (
+    DURATION,
+    SEED,
+    SET_HELP,
+    check_out_dir,
+    default_out_dir,
+    nonempty_path,
+    setting,
+)
 from drake_sa.common.paths import DEFAULT_SCENARIO
 from drake_sa.errors import OptionError, ScenarioError
 from drake_sa.sim.conditions import CONDITIONS, GAZE_CONDITIONS, USER_KINDS
@@ -49,6 +57,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                    "--realtime 1)")
     p.add_argument("--duration", type=DURATION, default=None,
                    help="override the scenario's time limit [s]")
+    p.add_argument("--set", type=setting, action="append", default=[], metavar="KEY=VALUE",
+                   dest="settings", help=SET_HELP)
     p.add_argument("--episode-out", type=nonempty_path, default=None, metavar="DIR",
                    help="with a gaze condition: also write the trial's gaze as an episode folder "
                    "(image px; one event, the goal at the end) for drake-sa replay")
@@ -86,8 +96,16 @@ def run(args: argparse.Namespace) -> int:
     # The flags that set scenario fields are checked as those fields, the error naming the flag.
     flags = (("seed", "--seed", args.seed), ("user.kind", "--user", args.user),
              ("duration", "--duration", args.duration))
-    scenario = load_scenario(args.scenario, {key: (flag, value) for key, flag, value in flags
-                                             if value is not None})
+    keys = [s.key for s in args.settings]
+    if len(set(keys)) != len(keys):
+        raise OptionError(f"--set: a key is set twice ({', '.join(keys)})")
+    overrides = {s.key: (s.flag, s.value) for s in args.settings}
+    for key, flag, value in flags:
+        if value is not None:
+            if key in overrides:
+                raise OptionError(f"{overrides[key][0]}: {key} is set by {flag} too; give it once")
+            overrides[key] = (flag, value)
+    scenario = load_scenario(args.scenario, overrides)
     if scenario.user.kind == "meshcat" and not args.meshcat:
         where = "--user meshcat" if args.user else f"{args.scenario}: user.kind: meshcat"
         raise OptionError(f"{where} needs Meshcat (drop --no-meshcat)")

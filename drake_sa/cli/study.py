@@ -12,10 +12,12 @@ from pathlib import Path
 from drake_sa.cli.outputs import (
     DURATION,
     SEED,
+    SET_HELP,
     check_out_dir,
     default_out_dir,
     integer,
     nonempty_path,
+    setting,
 )
 from drake_sa.common.paths import DEFAULT_SCENARIO
 from drake_sa.errors import OptionError
@@ -75,6 +77,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
                    help="parallel processes (default: the CPU count, %(default)s)")
     p.add_argument("--duration", type=DURATION, default=None,
                    help="override the scenario's per-trial time limit [s]")
+    p.add_argument("--set", type=setting, action="append", default=[], metavar="KEY=VALUE",
+                   dest="settings", help=SET_HELP)
     p.add_argument("--localization", choices=("projected", "detected"), default="projected",
                    help="how gaze conditions find the objects (default: %(default)s; detected "
                    "renders and detects AprilTags, about 7x slower)")
@@ -119,7 +123,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         config = StudyConfig(scenario=scenario, users=args.users, scenes=args.scenes,
                              conditions=args.conditions, seed=args.seed, sweep=args.sweep,
-                             duration=args.duration, localization=args.localization)
+                             duration=args.duration, localization=args.localization,
+                             settings=tuple(args.settings))
     except ValueError as e:
         raise OptionError(str(e)) from None
     check_study(config)

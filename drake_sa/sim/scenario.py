@@ -14,6 +14,7 @@ import re
 import typing
 from pathlib import Path
 
+import yaml
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.multibody.parsing import ModelDirective
 from pydrake.multibody.plant import MultibodyPlantConfig
@@ -25,6 +26,7 @@ from drake_sa.common.paths import DEFAULT_SCENARIO, DIAGRAMS_DIR
 from drake_sa.errors import ScenarioError
 from drake_sa.gaze.fiducials import Localization
 from drake_sa.gaze.filters import FilterKind
+from drake_sa.humans.eye_params import GazeUserParams
 from drake_sa.humans.joystick_user import NoisyUserParams
 from drake_sa.sim.conditions import GazeSourceKind, UserKind
 from drake_sa.sim.world_camera import Renderer, renderer_problem
@@ -49,6 +51,7 @@ class GoalConfig:
 class LayoutConfig:
     """Where the goal objects stand; ``randomize`` resamples their poses from the seed."""
 
+    #: false: the poses the directives give; true: drawn anew in the region from the seed.
     randomize: bool = False
     #: Corners of the placement region on the table, xy in the world (robot base) frame [m].
     region_min: typing.List[float] = dataclasses.field(default_factory=lambda: [0.35, -0.30])
@@ -64,6 +67,8 @@ class LayoutConfig:
 class RobotConfig:
     """The arm: which model instance, its end-effector frame and its joint servo gains."""
 
+    #: The arm's model instance (as named in the directives), the frame welded to the world, and
+    #: the end-effector frame the hand is commanded and judged by.
     model_instance: str = "jaco"
     base_frame: str = "j2s7s300_link_base"
     ee_frame: str = "j2s7s300_end_effector"
@@ -177,6 +182,7 @@ class ControllerConfig:
     override: bool = True
     #: How a goal's targets combine: "min" (the reference) or "softmin" (log-sum-exp).
     aggregate: str = "min"
+    #: The softmin's temperature, in cost units (1 is about 40 cm of hand travel).
     softmin_temperature: float = 1.0
 
 
@@ -232,6 +238,7 @@ class GazeConfig:
     #: the simulated head's world camera image (the simulated eyes are not used), and the trial
     #: runs in real time.
     source: str = "simulated"
+    #: With "recording": the Pupil Core recording's folder.
     recording: str = ""
     live: LiveGazeConfig = dataclasses.field(default_factory=LiveGazeConfig)
     #: The recording's world camera [fx, fy, cx, cy] in pixels (from Pupil's calibration).
@@ -294,9 +301,12 @@ class Scenario:
     gaze: GazeConfig = dataclasses.field(default_factory=GazeConfig)
     #: Time limit of a trial [s].
     duration: float = 30.0
+    #: The trial's seed: the user's goal (unless ``user.goal``) and noise, the eyes, the head,
+    #: and the layout (unless ``layout.seed``).
     seed: int = 0
     #: A trial succeeds when the end effector is this close to a grasp target of its goal.
     success_distance: float = 0.01
+    #: ... and turned within this angle of it [rad] (3.75°).
     success_angle: float = math.pi / 48
 
 
@@ -553,6 +563,89 @@ def _set(scenario: Scenario, key: str, value: typing.Any) -> None:
         setattr(target, last, value)
 
 
+class Setting(typing.NamedTuple):
+    """One ``--set KEY=VALUE``: the key path, its typed value and the flag as typed."""
+
+    key: str
+    value: typing.Any
+    flag: str
+
+
+def parse_setting(text: str) -> Setting:
+    """``KEY=VALUE`` of ``--set``: a scenario key path (``user.speed``, ``gaze.user.X`` for an
+    eye parameter, a list field whole: ``robot.kp=[...]``) and its value as YAML, of the
+    field's type; raises ValueError naming what is wrong. Ranges are checked later, with the
+    file's values (:func:`load_scenario`)."""
+    flag = f"--set {text}"
+    key, sep, raw = (part.strip() for part in text.partition("="))
+    if not sep or not key:
+        raise ValueError(f"{flag}: expected KEY=VALUE, e.g. --set user.speed=0.5")
+    hint = _field_type(key, flag)
+    if hint is str:  # a name, taken as written (an object called 123 stays "123")
+        return Setting(key, raw, flag)
+    try:
+        value = yaml.safe_load(raw)
+    except yaml.YAMLError as e:
+        raise ValueError(f"{flag}: '{raw}' is not a YAML value ({' '.join(str(e).split())})"
+                         ) from None
+    return Setting(key, _typed(value, hint, flag), flag)
+
+
+def _field_type(key: str, flag: str) -> typing.Any:
+    """The type of the scenario field at ``key``."""
+    cls, hint, parts = Scenario, None, key.split(".")
+    for i, part in enumerate(parts):
+        fields = _field_types(cls)
+        if part not in fields:
+            where = ".".join(parts[:i]) or "a scenario"
+            raise ValueError(f"{flag}: {where} has no key '{part}' (known: "
+                             f"{', '.join(sorted(fields))})")
+        hint = fields[part]
+        if i < len(parts) - 1:
+            if hint == typing.Mapping[str, float]:
+                cls = GazeUserParams  # gaze.user.NAME: one of the eyes' parameters
+            elif dataclasses.is_dataclass(hint) or hint is MultibodyPlantConfig:
+                cls = hint
+            else:
+                raise ValueError(f"{flag}: '{'.'.join(parts[:i + 1])}' holds no keys")
+    if dataclasses.is_dataclass(hint) or hint in (MultibodyPlantConfig,
+                                                  typing.Mapping[str, float]):
+        raise ValueError(f"{flag}: '{key}' is a section; set one of its keys")
+    return hint
+
+
+def _field_types(cls: type) -> dict[str, typing.Any]:
+    """A config's settable fields and their types (goals and directives, lists of structures,
+    are the file's to edit); Drake's MultibodyPlantConfig by its defaults' types."""
+    if dataclasses.is_dataclass(cls):
+        hints = typing.get_type_hints(cls)
+        return {f.name: hints[f.name] for f in dataclasses.fields(cls)
+                if f.name not in ("goals", "directives")}
+    default = cls()
+    return {name: type(getattr(default, name)) for name in dir(default)
+            if not name.startswith("_") and not callable(getattr(default, name))}
+
+
+def _typed(value: typing.Any, hint: typing.Any, flag: str) -> typing.Any:
+    """``value`` as the field's type (an int for a float), or ValueError."""
+    args = typing.get_args(hint)
+    if typing.get_origin(hint) is typing.Union:  # Optional[X]
+        return None if value is None else _typed(value, args[0], flag)
+    if typing.get_origin(hint) in (list, tuple):
+        if not isinstance(value, list):
+            raise ValueError(f"{flag}: needs a list, e.g. [1, 2], got {value!r}")
+        return [_typed(v, args[0], flag) for v in value]
+    number = isinstance(value, (int, float)) and not isinstance(value, bool)
+    if hint is bool and isinstance(value, bool):
+        return value
+    if hint is int and number and float(value).is_integer():
+        return int(value)
+    if hint is float and number:
+        return float(value)
+    kind = {bool: "true or false", int: "a whole number", float: "a number"}.get(hint, str(hint))
+    raise ValueError(f"{flag}: needs {kind}, got {value!r}")
+
+
 def _values(obj: typing.Any, path: str) -> typing.Iterator[typing.Tuple[str, typing.Any]]:
     """(concrete key, value) of a table key: ``robot.kp[]`` → (``robot.kp[0]``, 400.0), ..."""
     head, _, rest = path.partition(".")
@@ -797,5 +890,5 @@ def _check_joint(plant, instance, joint_name: str, q: typing.List[float], key: s
 
 __all__ = ["Scenario", "GoalConfig", "LayoutConfig", "RobotConfig", "UserConfig",
            "ControllerConfig", "BeliefConfig", "GazeConfig", "LiveGazeConfig", "ScenarioError",
-           "load_scenario", "validate_scenario", "Origin", "Overrides", "RANGES", "EYE_RANGES", "MODES", "CHOICES",
+           "load_scenario", "validate_scenario", "parse_setting", "Setting", "Origin", "Overrides", "RANGES", "EYE_RANGES", "MODES", "CHOICES",
            "MAX_DURATION", "MAX_SEED", "DEFAULT_SCENARIO", "DIAGRAMS_DIR"]

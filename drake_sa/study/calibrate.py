@@ -227,9 +227,11 @@ def run_eye_trial(config: StudyConfig, spec: TrialSpec) -> dict:
     """One eye trial of the calibration (a process-pool task): its row, or its error."""
     row = {"user": spec.user, "scene": spec.scene, "condition": spec.condition}
     try:
-        if config.scenario not in _SCENARIOS:
-            _SCENARIOS[config.scenario] = load_scenario(config.scenario)
-        scenario = trial_scenario(config, spec, _SCENARIOS[config.scenario])
+        # One load per worker and study (a worker may serve several studies in one process).
+        key = (config.scenario, repr(config.settings))
+        if key not in _SCENARIOS:
+            _SCENARIOS[key] = load_scenario(config.scenario, config.setting_overrides())
+        scenario = trial_scenario(config, spec, _SCENARIOS[key])
         row["seed"] = scenario.seed
         row.update(run_labelled_trial(scenario, spec.condition))
         row["error"] = ""

@@ -27,7 +27,7 @@ from drake_sa.common.paths import DEFAULT_SCENARIO
 from drake_sa.common.seeding import random_stream
 from drake_sa.humans.eye_params import GazeUserParams
 from drake_sa.sim.conditions import CONDITIONS, GAZE_CONDITIONS, PAPER_CONDITIONS
-from drake_sa.sim.scenario import MAX_SEED, Scenario, UserConfig, load_scenario
+from drake_sa.sim.scenario import MAX_SEED, Scenario, Setting, UserConfig, load_scenario
 
 _log = logging.getLogger(__name__)
 
@@ -41,6 +41,12 @@ ACCURACY_FRACTIONS = ("0.25", "0.5", "0.75")
 FUSION_FIELDS = ("gaze_weight", "joystick_weight")
 USER_PARAMETERS = ("rationality", "speed", "noise", "reaction_time", "pause_rate", "modal",
                    "heading_sigma", "heading_tau")
+
+
+#: The scenario keys a study sets per trial or by its own flags, so --set may not.
+STUDY_KEYS = {"seed": "each pair's seed, from --seed", "layout.seed": "each scene's, from --seed",
+              "layout.randomize": "true: each scene is drawn", "duration": "use --duration",
+              "gaze.localization": "use --localization"}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -118,6 +124,8 @@ class StudyConfig:
     #: How the gaze conditions find the objects in the world image: "projected" (the markers'
     #: known poses projected into the camera; fast) or "detected" (rendered and detected).
     localization: str = "projected"
+    #: ``--set KEY=VALUE`` settings of the scenario, for every trial.
+    settings: tuple[Setting, ...] = ()
 
     def __post_init__(self):
         if self.users < 1 or self.scenes < 1:
@@ -131,6 +139,17 @@ class StudyConfig:
             raise ValueError(f"conditions repeat: {', '.join(self.conditions)}")
         if self.duration is not None and not self.duration > 0:
             raise ValueError("the duration must be positive")
+        for setting in self.settings:
+            if setting.key in STUDY_KEYS:
+                raise ValueError(f"{setting.flag}: a study sets {setting.key} itself "
+                                 f"({STUDY_KEYS[setting.key]})")
+        keys = [s.key for s in self.settings]
+        if len(set(keys)) != len(keys):
+            raise ValueError(f"--set: a key is set twice ({', '.join(keys)})")
+
+    def setting_overrides(self) -> dict:
+        """The settings as :func:`~drake_sa.sim.scenario.load_scenario`'s overrides."""
+        return {s.key: (s.flag, s.value) for s in self.settings}
 
 
 def sweep_key(sweep: Sweep) -> str:
@@ -147,7 +166,8 @@ def check_study(config: StudyConfig) -> Scenario:
     A sweep value passes exactly the checks of the scenario field it overrides (a ScenarioError
     naming ``--sweep FIELD=VALUE``), so a bad one fails before the first trial, not in each.
     """
-    overrides = {"gaze.localization": ("--localization", config.localization)}
+    overrides = {**config.setting_overrides(),
+                 "gaze.localization": ("--localization", config.localization)}
     if config.duration is not None:
         overrides["duration"] = ("--duration", config.duration)
     scenario = load_scenario(config.scenario, overrides)

@@ -132,6 +132,7 @@ def summarize(config: StudyConfig, rows: list[dict]) -> dict:
                   "scenes": config.scenes, "seed": config.seed,
                   "conditions": list(config.conditions), "reference": REFERENCE_CONDITION,
                   "localization": config.localization, "duration_s": config.duration,
+                  "settings": [s.flag for s in config.settings],
                   "sweep": None if sweep is None else {"field": sweep.field, "scope": sweep.scope,
                                                        "values": list(sweep.values)},
                   "trials": len(rows),
@@ -227,7 +228,9 @@ def summary_markdown(summary: dict) -> str:
     study = summary["study"]
     lines = [f"# Study: {study['users']} users × {study['scenes']} scenes, seed {study['seed']}",
              "",
-             f"Scenario `{study['scenario']}`, gaze localisation `{study['localization']}`, "
+             f"Scenario `{study['scenario']}`"
+             + "".join(f" with `{flag}`" for flag in study.get("settings", []))
+             + f", gaze localisation `{study['localization']}`, "
              f"{study['trials']} trials ({study['errors']} raised errors, {study['diverged']} "
              "went NaN and were stopped). Completion time is "
              "over successful trials; a belief that never settles on the goal counts as "

@@ -84,9 +84,11 @@ def run_study_trial(config: StudyConfig, spec: TrialSpec) -> dict:
     logger.addHandler(warnings)
     logger.propagate = False
     try:
-        if config.scenario not in _SCENARIOS:
-            _SCENARIOS[config.scenario] = load_scenario(config.scenario)
-        scenario = trial_scenario(config, spec, _SCENARIOS[config.scenario])
+        # One load per worker and study (a worker may serve several studies in one process).
+        key = (config.scenario, repr(config.settings))
+        if key not in _SCENARIOS:
+            _SCENARIOS[key] = load_scenario(config.scenario, config.setting_overrides())
+        scenario = trial_scenario(config, spec, _SCENARIOS[key])
         row.update({f"user_{name}": getattr(scenario.user, name) for name in USER_PARAMETERS})
         result = run_trial(scenario, spec.condition)
     except Exception as e:  # noqa: BLE001 — recorded in the row, reported by the study
