@@ -93,7 +93,6 @@ from collections.abc import Sequence
 import numpy as np
 
 from drake_sa.autonomy.approach import desired_deflection
-from drake_sa.autonomy.grasps import PRE_GRASP_STANDOFF
 from drake_sa.autonomy.huber import (
     REFERENCE_PARAMS,
     HuberParams,
@@ -103,6 +102,7 @@ from drake_sa.autonomy.huber import (
 )
 from drake_sa.common.rotations import axis_angle, rotation_from_rotvec
 from drake_sa.humans.joystick import clip_norm
+from drake_sa.humans.user_config import UserConfig
 
 _log = logging.getLogger(__name__)
 
@@ -457,38 +457,6 @@ def _check_stall(state: UserStepState, p: np.ndarray, R: np.ndarray, p_T: np.nda
 # --------------------------------------------------------------------------------------------
 
 @dataclasses.dataclass(frozen=True)
-class NoisyUserParams:
-    """The numbers of a simulated user; their meaning and defaults are those of the scenario's
-    ``user:`` fields of the same names (:class:`drake_sa.sim.scenario.UserConfig`).
-
-    The first nine shape each decision (:func:`decide_deflection`), as do the heading error and
-    the first move (the last three, off by default); the others are the user's delay, line-up and
-    change of mind, which the LeafSystem applies around the decisions.
-    """
-
-    rationality: float
-    speed: float
-    noise: float
-    pause_rate: float
-    pause_duration: float
-    modal: bool
-    mode_switch_time: float
-    linear_gain: float
-    angular_gain: float
-    reaction_time: float = 0.25
-    approach_standoff: float = PRE_GRASP_STANDOFF
-    change_of_mind_time: float = -1.0
-    change_of_mind_goal: str = ""
-    heading_sigma: float = 0.0
-    heading_tau: float = 1.0
-    clear_time: float = 0.0
-
-    @property
-    def has_heading_error(self) -> bool:
-        return self.heading_sigma > 0.0
-
-
-@dataclasses.dataclass(frozen=True)
 class UserStepState:
     """What a noisy user carries from one decision to the next (besides what it has seen).
 
@@ -508,7 +476,7 @@ class UserStepState:
 
 
 def decide_deflection(state: UserStepState, p: np.ndarray, R: np.ndarray, p_T: np.ndarray,
-                      R_T: np.ndarray, t: float, dt: float, user: NoisyUserParams,
+                      R_T: np.ndarray, t: float, dt: float, user: UserConfig,
                       rng: np.random.Generator, scaling: np.ndarray,
                       params: HuberParams = REFERENCE_PARAMS,
                       heading_noise: float | None = None

@@ -30,7 +30,7 @@ from drake_sa.humans.systems.meshcat_joystick import MeshcatJoystick
 from drake_sa.sim.conditions import Condition, UserKind
 from drake_sa.sim.gaze_pipeline import GazePorts, add_gaze_pipeline
 from drake_sa.sim.live_view import mark_goal
-from drake_sa.sim.scenario import Scenario, user_params
+from drake_sa.sim.scenario import Scenario
 from drake_sa.sim.station import Station, build_station
 from drake_sa.sim.systems.assistance_gate import AssistanceGate
 from drake_sa.sim.systems.belief_display import BeliefDisplay
@@ -92,7 +92,7 @@ def build_diagram(scenario: Scenario, condition: str = "teleop",
         user = builder.AddNamedSystem("user", MeshcatJoystick(meshcat, period))
     else:
         user = builder.AddNamedSystem("user", JoystickUserModel(
-            targets.p_WT, targets.R_WT, user_params(scenario.user),
+            targets.p_WT, targets.R_WT, scenario.user,
             scripted=scenario.user.kind == UserKind.SCRIPTED, goal_of_target=targets.goal_of_target,
             true_goal=true_goal, goal_names=[g.name for g in station.goals], period=period,
             scaling=scaling, seed=scenario.seed))

@@ -27,7 +27,7 @@ from drake_sa.errors import ScenarioError
 from drake_sa.gaze.fiducials import Localization
 from drake_sa.gaze.filters import FilterKind
 from drake_sa.humans.eye_params import GazeUserParams
-from drake_sa.humans.joystick_user import NoisyUserParams
+from drake_sa.humans.user_config import UserConfig
 from drake_sa.sim.conditions import GazeSourceKind, UserKind
 from drake_sa.sim.world_camera import Renderer, renderer_problem
 from drake_sa.sim.yaml_schema import Range, check_yaml
@@ -100,68 +100,6 @@ class RobotConfig:
     contact_speed_fraction: typing.Optional[float] = 0.5
 
 
-
-
-@dataclasses.dataclass
-class UserConfig:
-    """The person at the joystick.
-
-    ``scripted`` uses only ``goal``, the gains and the change of mind; the other fields describe
-    the ``noisy`` user (see :mod:`drake_sa.humans.joystick_user`). Where a default is our choice
-    rather than a published number, its comment says so. Their ranges are in :data:`RANGES`.
-    """
-
-    #: "scripted": drives straight to its goal's nearest grasp (the reference's scripted user);
-    #: "noisy": the noisy-rational (Boltzmann) user with delay, pauses and noise.
-    kind: str = "noisy"
-    #: The user's private goal (an object name); empty picks one from the seed.
-    goal: str = ""
-    #: Joystick deflection per metre / per radian of error, saturating at full deflection.
-    linear_gain: float = 10.0
-    angular_gain: float = 4.0
-    #: Boltzmann rationality β (dimensionless, ≥ 0; .inf is the optimal direction every time).
-    #: Far from the goal the user's direction is von Mises–Fisher with concentration β: 10 gives
-    #: a mean cosine of 0.90 to the straight line (about 23° mean error). Our choice.
-    rationality: float = 10.0
-    #: Largest deflection the user pushes, as a fraction of full scale (0, 1]. 1 = saturating at
-    #: the joystick scaling, as the reference's scripted user does.
-    speed: float = 1.0
-    #: Standard deviation of Gaussian noise added to each deflected axis every decision (fraction
-    #: of full scale). Our choice: 5% of full scale.
-    noise: float = 0.05
-    #: The user acts on the pose it saw this long ago [s]; rounded to whole control periods. A
-    #: human visual reaction time is about 0.2-0.3 s (simple visual reaction time ~0.2 s,
-    #: choice reaction time longer; Kosinski 2008 review); we take the middle.
-    reaction_time: float = 0.25
-    #: Pauses (zero deflection) start as a Poisson process of this rate [1/s] while active, and
-    #: last an exponential time of mean ``pause_duration`` [s]; the paused fraction is then
-    #: rate·D/(1 + rate·D), about 9% with these defaults. Our choice.
-    pause_rate: float = 0.2
-    pause_duration: float = 0.5
-    #: A 2-axis modal joystick as on the Kinova: modes (x, y), (z, yaw), (pitch, roll).
-    modal: bool = False
-    #: Zero input while switching mode [s]. Our choice, checked against Herlant et al. (HRI 2016),
-    #: who measured mode switching at 17.4% of execution time for able-bodied JACO users: with
-    #: 0.25 s our modal user spends about 21% of a reach switching (kinematic hand, 10 reaches).
-    mode_switch_time: float = 0.25
-    #: At this time [s] the user switches its private goal; negative = never.
-    change_of_mind_time: float = -1.0
-    #: The goal switched to (an object name); empty = another goal drawn from the seed.
-    change_of_mind_goal: str = ""
-    #: The user lines the hand up this far in front of a grasp before moving in [m]; 0 drives
-    #: straight at it (the reference's scripted user).
-    #: See drake_sa.autonomy.grasps.PRE_GRASP_STANDOFF.
-    approach_standoff: float = 0.08
-    #: Heading error, a deviation correlated in time (drake_sa.humans.joystick_user, "Deviations
-    #: correlated in time"): the translation pushed is turned about the vertical by an angle that
-    #: follows an Ornstein–Uhlenbeck process of this stationary standard deviation [rad] and time
-    #: constant ``heading_tau`` [s]. 0 = off (the default). Calibrated values: diagrams/harmonic.yaml
-    #: (to HARMONIC's joystick-only belief stabilisation, not a published per-person figure).
-    heading_sigma: float = 0.0
-    heading_tau: float = 1.0
-    #: For this long [s] from the start the user lifts the hand straight up at ``speed`` before
-    #: heading for the goal (clearing the table and the objects). 0 = off (the default).
-    clear_time: float = 0.0
 
 
 @dataclasses.dataclass
@@ -308,13 +246,6 @@ class Scenario:
     success_distance: float = 0.01
     #: ... and turned within this angle of it [rad] (3.75°).
     success_angle: float = math.pi / 48
-
-
-def user_params(user: UserConfig) -> NoisyUserParams:
-    """The simulated user's numbers, as :class:`~drake_sa.humans.systems.joystick_user_model.
-    JoystickUserModel` takes them."""
-    return NoisyUserParams(**{f.name: getattr(user, f.name)
-                              for f in dataclasses.fields(NoisyUserParams)})
 
 
 # --- The checks -------------------------------------------------------------------------------

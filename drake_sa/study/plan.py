@@ -26,8 +26,9 @@ import numpy as np
 from drake_sa.common.paths import DEFAULT_SCENARIO
 from drake_sa.common.seeding import random_stream
 from drake_sa.humans.eye_params import GazeUserParams
+from drake_sa.humans.user_config import UserConfig
 from drake_sa.sim.conditions import CONDITIONS, GAZE_CONDITIONS, PAPER_CONDITIONS
-from drake_sa.sim.scenario import MAX_SEED, Scenario, Setting, UserConfig, load_scenario
+from drake_sa.sim.scenario import MAX_SEED, Scenario, Setting, load_scenario
 
 _log = logging.getLogger(__name__)
 
@@ -52,7 +53,7 @@ STUDY_KEYS = {"seed": "each pair's seed, from --seed", "layout.seed": "each scen
 @dataclasses.dataclass(frozen=True)
 class Sweep:
     """One parameter set to each of ``values`` in turn: a simulated user's (``scope`` "user",
-    a :class:`drake_sa.sim.scenario.UserConfig` field), its eyes' (``scope`` "gaze", a
+    a :class:`drake_sa.humans.user_config.UserConfig` field), its eyes' (``scope`` "gaze", a
     :class:`drake_sa.humans.eye_params.GazeUserParams` field) or a fusion weight (``scope``
     "fusion", :data:`FUSION_FIELDS` of :class:`drake_sa.sim.scenario.GazeConfig`)."""
 

@@ -29,7 +29,7 @@ from drake_sa.humans.joystick_user import (
     scripted_deflection,
     turn_translation,
 )
-from drake_sa.sim.scenario import ScenarioError, UserConfig, load_scenario, user_params
+from drake_sa.sim.scenario import ScenarioError, UserConfig, load_scenario
 from drake_sa.sim.scenario import validate_scenario as validate
 from tests.humans.test_user_model import X_START, outputs_over, user_system
 
@@ -113,7 +113,7 @@ R_GOLDEN = np.stack([np.eye(3), RotationMatrix.MakeZRotation(0.5).matrix()])
 def closed_loop(config: UserConfig, seed: int, steps: int = 400) -> np.ndarray:
     """The user's deflections (steps, 6) on a kinematic hand (the pose follows the twist
     exactly), as JoystickUserModel decides them: the step's own streams, no reaction delay."""
-    user = user_params(config)
+    user = config
     p = np.array([0.2, 0.1, 0.45])
     R = RollPitchYaw(0.4, 0.0, 0.0).ToRotationMatrix().matrix()
     state = UserStepState(mode=INITIAL_MODE if user.modal else NO_MODE,
@@ -204,7 +204,7 @@ def test_zero_amplitude_system_gives_todays_outputs():
 
 
 def test_without_a_heading_error_the_state_keeps_zero_heading():
-    user = user_params(UserConfig())
+    user = UserConfig()
     state = UserStepState()
     for step in range(5):
         _, state = decide_deflection(state, X_START.translation(), np.eye(3),
@@ -223,7 +223,7 @@ def ideal(**changes) -> UserConfig:
 
 
 def test_the_heading_error_steps_every_decision_and_turns_the_chosen_deflection():
-    user = user_params(ideal(heading_sigma=0.3, heading_tau=0.8, pause_rate=5.0))
+    user = ideal(heading_sigma=0.3, heading_tau=0.8, pause_rate=5.0)
     p, R = X_START.translation(), X_START.rotation().matrix()
     heading = 0.1
     state = UserStepState(heading=heading)
@@ -251,7 +251,7 @@ def angle_trace(config: UserConfig, seed: int = 0, steps: int = 4000) -> np.ndar
     the horizontal plane (+ to the left, about +z; NaN when the user pushes nothing level), with
     the hand held level with its target 0.67 m away (the ideal is constant, and in a modal
     user's x-y mode)."""
-    user = user_params(config)
+    user = config
     p, p_T = np.array([0.2, 0.0, 0.4]), np.array([0.8, 0.3, 0.4])
     ideal = math.atan2(p_T[1] - p[1], p_T[0] - p[0])
     state = UserStepState(mode=INITIAL_MODE if user.modal else NO_MODE,
@@ -283,7 +283,7 @@ def test_the_old_user_is_uncorrelated_tick_to_tick():
 # --- The first move ------------------------------------------------------------------------------
 
 def test_the_first_move_lifts_the_hand_straight_up_then_heads_for_the_goal():
-    user = user_params(ideal(clear_time=0.5, speed=0.8))
+    user = ideal(clear_time=0.5, speed=0.8)
     p, R = X_START.translation(), X_START.rotation().matrix()
     state = UserStepState()
     for t in (0.0, 0.25, 0.475):
@@ -297,7 +297,7 @@ def test_the_first_move_lifts_the_hand_straight_up_then_heads_for_the_goal():
 
 
 def test_a_modal_user_switches_to_z_for_the_first_move():
-    user = user_params(ideal(clear_time=0.5, modal=True, mode_switch_time=0.1))
+    user = ideal(clear_time=0.5, modal=True, mode_switch_time=0.1)
     p, R = X_START.translation(), X_START.rotation().matrix()
     state = UserStepState(mode=INITIAL_MODE)
     out = []
@@ -350,7 +350,7 @@ def test_the_scenario_checks_the_new_numbers(field, value, message):
 def test_the_new_fields_are_off_by_default():
     user = UserConfig()
     assert (user.heading_sigma, user.clear_time) == (0.0, 0.0)
-    assert not user_params(user).has_heading_error
+    assert not user.has_heading_error
     for name in ("default.yaml", "dense.yaml"):
         from drake_sa.common.paths import DIAGRAMS_DIR
 

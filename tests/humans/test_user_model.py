@@ -24,7 +24,6 @@ from drake_sa.humans.joystick_user import (
     MODE_AXES,
     NO_MODE,
     STALL_TIME,
-    NoisyUserParams,
     UserStepState,
     boltzmann_group,
     candidate_q_values,
@@ -46,7 +45,6 @@ from drake_sa.sim.scenario import (
     ScenarioError,
     UserConfig,
     load_scenario,
-    user_params,
     validate_scenario,
 )
 from drake_sa.study.plan import sample_user_config
@@ -63,10 +61,6 @@ def ideal_user(**changes) -> UserConfig:
     base = UserConfig(kind="noisy", rationality=math.inf, noise=0.0, reaction_time=0.0,
                       pause_rate=0.0, approach_standoff=0.0)
     return dataclasses.replace(base, **changes)
-
-
-def params_of(config: UserConfig) -> NoisyUserParams:
-    return user_params(config)
 
 
 def mean_cosine_3d(kappa: float) -> float:
@@ -158,14 +152,14 @@ def test_infinite_rationality_is_the_optimal_deflection():
         cosine = u[list(axes)] @ u_star[list(axes)] / np.linalg.norm(u_star[list(axes)]) ** 2
         assert cosine > 0.999
     deflection, _ = decide_deflection(UserStepState(), p, R, p_T, R_T, 0.0, PERIOD,
-                                      params_of(ideal_user(speed=0.8)), rng, SCALING)
+                                      ideal_user(speed=0.8), rng, SCALING)
     np.testing.assert_allclose(deflection, u_star, atol=1e-15)
 
 
 def test_the_deflection_saturates_at_the_users_speed():
     p, R = np.zeros(3), np.eye(3)
     p_T, R_T = np.array([0.5, 0.2, 0.0]), RotationMatrix.MakeZRotation(1.0).matrix()
-    user = params_of(UserConfig(kind="noisy", speed=0.6, noise=0.1, pause_rate=0.0))
+    user = UserConfig(kind="noisy", speed=0.6, noise=0.1, pause_rate=0.0)
     rng = random_stream(3, "test_speed")
     out = np.array([decide_deflection(UserStepState(), p, R, p_T, R_T, 0.0, PERIOD, user, rng,
                                       SCALING)[0] for _ in range(300)])
@@ -209,7 +203,7 @@ def test_choose_mode_switches_only_for_a_clear_advantage():
 def test_a_modal_user_deflects_only_its_modes_two_axes():
     p, R = np.zeros(3), np.eye(3)
     p_T, R_T = np.array([0.3, 0.2, 0.25]), RollPitchYaw(0.4, -0.3, 0.8).ToRotationMatrix().matrix()
-    user = params_of(UserConfig(kind="noisy", modal=True, pause_rate=0.0, mode_switch_time=0.0))
+    user = UserConfig(kind="noisy", modal=True, pause_rate=0.0, mode_switch_time=0.0)
     rng = random_stream(4, "test_modal")
     for mode in range(3):
         state = UserStepState(mode=mode, paused_until=-math.inf, switching_until=-math.inf)
@@ -222,7 +216,7 @@ def test_a_modal_user_deflects_only_its_modes_two_axes():
 
 def test_a_mode_switch_costs_zero_input_for_the_switch_time():
     p, R = np.zeros(3), np.eye(3)
-    user = params_of(ideal_user(modal=True, mode_switch_time=0.3))
+    user = ideal_user(modal=True, mode_switch_time=0.3)
     rng = random_stream(5, "test_modal")
     state = UserStepState(mode=0)
     u, state = decide_deflection(state, p, R, p + [0, 0, 0.3], R, 1.0, PERIOD, user, rng, SCALING)
@@ -253,7 +247,7 @@ R_GRASP = RotationMatrix.MakeXRotation(math.pi).matrix()
 R_TILTED = RotationMatrix(AngleAxis(0.09, [0.6, 0.8, 0.0])).matrix() @ R_GRASP
 
 
-def _modes_over(seconds: float, user: NoisyUserParams, hand_moves: bool) -> list[tuple[float, int]]:
+def _modes_over(seconds: float, user: UserConfig, hand_moves: bool) -> list[tuple[float, int]]:
     """(time, mode) at each decision from z-yaw on the phone; the hand still, or moving as pushed."""
     p, R = P_ON_PHONE, R_TILTED
     state, out = UserStepState(mode=1), []
@@ -268,7 +262,7 @@ def _modes_over(seconds: float, user: NoisyUserParams, hand_moves: bool) -> list
 
 
 def test_a_modal_user_whose_hand_is_stopped_tries_another_mode(monkeypatch):
-    user = params_of(ideal_user(modal=True, mode_switch_time=0.25))
+    user = ideal_user(modal=True, mode_switch_time=0.25)
     reductions = mode_cost_reductions(P_ON_PHONE, R_TILTED,
                                       desired_deflection(P_ON_PHONE, R_TILTED, P_GRASP, R_GRASP,
                                                          user.linear_gain, user.angular_gain),
@@ -284,7 +278,7 @@ def test_a_modal_user_whose_hand_is_stopped_tries_another_mode(monkeypatch):
 
 
 def test_a_hand_that_moves_as_pushed_never_stalls(monkeypatch):
-    user = params_of(ideal_user(modal=True, mode_switch_time=0.25))
+    user = ideal_user(modal=True, mode_switch_time=0.25)
     with_rule = _modes_over(6.0, user, hand_moves=True)
     monkeypatch.setattr("drake_sa.humans.joystick_user.STALL_TIME", math.inf)
     assert with_rule == _modes_over(6.0, user, hand_moves=True)
@@ -385,7 +379,7 @@ X_START = RigidTransform(RotationMatrix.MakeZRotation(0.2), [0.2, 0.0, 0.4])
 
 
 def user_system(config: UserConfig, seed: int = 0, **kwargs) -> JoystickUserModel:
-    return JoystickUserModel(P_WT, R_WT, user_params(config),
+    return JoystickUserModel(P_WT, R_WT, config,
                              scripted=config.kind == "scripted", goal_of_target=GOAL_OF_TARGET,
                              true_goal=0, goal_names=["jar", "cup"], period=PERIOD, seed=seed,
                              **kwargs)
@@ -412,7 +406,7 @@ def scripted_toward(X_WE: RigidTransform, target: int, speed: float = 1.0) -> np
 
 
 def test_scripted_system_ports_and_behaviour():
-    dut = JoystickUserModel(P_WT[:1], R_WT[:1], user_params(UserConfig(approach_standoff=0.0)),
+    dut = JoystickUserModel(P_WT[:1], R_WT[:1], UserConfig(approach_standoff=0.0),
                             scripted=True)
     assert [dut.get_input_port(i).get_name() for i in range(dut.num_input_ports())] == ["X_WE"]
     assert [dut.get_output_port(i).get_name() for i in range(dut.num_output_ports())] == \

@@ -14,7 +14,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from drake_sa.humans.joystick import joystick_scaling
 from drake_sa.humans.systems.joystick_input import JoystickInput
 from drake_sa.humans.systems.joystick_user_model import JoystickUserModel
-from drake_sa.sim.scenario import UserConfig, load_scenario, user_params
+from drake_sa.sim.scenario import UserConfig, load_scenario
 from drake_sa.sim.station import build_station
 from drake_sa.sim.systems.end_effector_pose import EndEffectorPose
 from drake_sa.sim.systems.twist_to_pose_target import TwistToPoseTarget
@@ -226,8 +226,7 @@ def test_end_effector_pose_in_the_station_is_the_frame_pose(station):
 
 def user_deflection(p_WT, R_WT, X_WE, linear_gain=10.0, angular_gain=4.0):
     # The reference's scripted user, straight at the target (no pre-grasp line-up).
-    user = user_params(UserConfig(linear_gain=linear_gain, angular_gain=angular_gain,
-                                  approach_standoff=0.0))
+    user = UserConfig(linear_gain=linear_gain, angular_gain=angular_gain, approach_standoff=0.0)
     dut = JoystickUserModel(np.asarray(p_WT), np.asarray(R_WT), user, scripted=True)
     context = dut.CreateDefaultContext()
     dut.GetInputPort("X_WE").FixValue(context, X_WE)

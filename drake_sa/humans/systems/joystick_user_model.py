@@ -18,7 +18,6 @@ from drake_sa.humans.joystick import joystick_scaling
 from drake_sa.humans.joystick_user import (
     INITIAL_MODE,
     NO_MODE,
-    NoisyUserParams,
     UserStepState,
     change_of_mind_goal,
     decide_deflection,
@@ -26,6 +25,7 @@ from drake_sa.humans.joystick_user import (
     reaction_steps,
     scripted_deflection,
 )
+from drake_sa.humans.user_config import UserConfig
 
 _log = logging.getLogger(__name__)
 
@@ -84,7 +84,7 @@ class JoystickUserModel(LeafSystem):
     ``JoystickInput`` samples it: the two are discrete systems updated at the same instants.
     """
 
-    def __init__(self, p_WT: np.ndarray, R_WT: np.ndarray, user: NoisyUserParams, *,
+    def __init__(self, p_WT: np.ndarray, R_WT: np.ndarray, user: UserConfig, *,
                  scripted: bool = False,
                  goal_of_target: np.ndarray | None = None, true_goal: int = 0,
                  goal_names: Sequence[str] | None = None, period: float = 0.025,
