@@ -413,7 +413,7 @@ COMMANDS: dict[str, Run | Check] = {
     "drake-sa bench": Check("about 45 s"),
     "scripts/bench-replay": Check("times a generated 2,000,000-row episode: about a minute"),
     "scripts/soak": Check("an hour of simulated random use (the suite runs 20 s of it in "
-                          "tests/sim/test_soak.py)"),
+                          "tests/tools/test_soak.py)"),
     "scripts/soak --duration 300 --seed 1": Check(
         "300 s of simulated random use: 5 to 19 min of wall time"),
     ".venv/bin/ruff check --select F,E9,I drake_sa tests": Run(

@@ -41,8 +41,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     if args.json is not None:  # before the minutes of measuring, not after
         check_out_file(args.json, "--json")
-    from drake_sa.sim.bench import run_bench
     from drake_sa.sim.world_camera import renderer_problem
+    from drake_sa.tools.bench import run_bench
 
     problem = renderer_problem(args.renderer)
     if problem:

@@ -127,7 +127,7 @@ def run(args: argparse.Namespace) -> int:
               f"{scenario.duration:g} s {clock}; Esc stops it.", flush=True)
     waited = {"browser": False}
     if args.meshcat:
-        from drake_sa.sim.live_view import start_meshcat, wait_for_browser
+        from drake_sa.viz.live_view import start_meshcat, wait_for_browser
 
         meshcat = start_meshcat(with_keys=person, goal=goal)
         wait = args.wait_for_browser if args.wait_for_browser is not None else (
@@ -168,7 +168,7 @@ def run(args: argparse.Namespace) -> int:
           f"({m['sim_time_s'] / max(m['wall_time_s'], 1e-9):.2f}x real time)")
     print(f"Results in {out}/: " + ", ".join(sorted(p.name for p in out.iterdir())))
     if meshcat is not None and (args.serve if args.serve is not None else interactive):
-        from drake_sa.sim.live_view import serve_until_interrupted
+        from drake_sa.viz.live_view import serve_until_interrupted
 
         print(f"Serving the trial's replay at {meshcat.web_url()} (the page's Animation "
               f"controls play it; also saved as {out / 'recording.html'}). Ctrl-C quits.",

@@ -7,7 +7,7 @@ around each visible object's image centre, as tall as that object's probability.
 
 Conventions: pixels are OpenCV's (x = column right, y = row down, the top-left pixel's centre
 at (0, 0)), as in :mod:`drake_sa.gaze.systems.gaze_camera`. Images are RGB (the channel order of
-Drake's ``ImageRgba8U``), never BGR; only :class:`~drake_sa.sim.systems.gaze_heatmap_recorder.
+Drake's ``ImageRgba8U``), never BGR; only :class:`~drake_sa.viz.systems.gaze_heatmap_recorder.
 GazeHeatmapRecorder` converts to BGR, for ``cv2.VideoWriter``.
 """
 

@@ -1,3 +1,2 @@
-"""The simulation: the typed scenario, the station, the diagram of a trial, its displays, and
-running it.
+"""The simulation: the typed scenario, the station, the diagram of a trial and running it.
 """

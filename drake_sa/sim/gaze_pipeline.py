@@ -34,9 +34,9 @@ from drake_sa.humans.systems.simulated_eyes import SimulatedEyes
 from drake_sa.sim.protection_zone import table_top
 from drake_sa.sim.scenario import Scenario
 from drake_sa.sim.station import Station
-from drake_sa.sim.systems.gaze_display import GazeDisplay
-from drake_sa.sim.systems.gaze_heatmap_recorder import GazeHeatmapRecorder
 from drake_sa.trackers.pupil_network import PupilGazeClient
+from drake_sa.viz.systems.gaze_display import GazeDisplay
+from drake_sa.viz.systems.gaze_heatmap_recorder import GazeHeatmapRecorder
 
 #: Arm links whose origins stand for "the robot" when the eyes fixate the arm.
 ARM_FIXATION_LINKS = ("j2s7s300_link_3", "j2s7s300_link_4", "j2s7s300_link_5")

@@ -1,3 +1,3 @@
-"""LeafSystems of the station and its displays: EndEffectorPose, TwistToPoseTarget, BeliefDisplay,
-GazeDisplay, GazeHeatmapRecorder.
+"""LeafSystems of the station and the trial: EndEffectorPose, TwistToPoseTarget, ServoReference,
+FollowingErrorGuard, JointLimitMonitor, AssistanceGate, TrialClock.
 """

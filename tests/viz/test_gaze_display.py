@@ -23,9 +23,9 @@ from drake_sa.gaze.heatmap import (
     overlay_heatmap,
     render_gaze_overlay,
 )
-from drake_sa.sim.display_math import belief_color, srgb_to_linear
-from drake_sa.sim.systems.gaze_display import MAX_OPACITY, MIN_OPACITY, GazeDisplay, tint_opacity
-from drake_sa.sim.systems.gaze_heatmap_recorder import GazeHeatmapRecorder
+from drake_sa.viz.display_math import belief_color, srgb_to_linear
+from drake_sa.viz.systems.gaze_display import MAX_OPACITY, MIN_OPACITY, GazeDisplay, tint_opacity
+from drake_sa.viz.systems.gaze_heatmap_recorder import GazeHeatmapRecorder
 from tests.support.meshcat_msgpack import animations, property_of, transform_of
 
 SHAPE = (120, 160)
@@ -522,7 +522,7 @@ def test_the_recorder_rings_a_hidden_goal_at_its_markers_projection(tmp_path):
 
 
 def test_an_mp4_is_h264_or_falls_back_to_vp9_webm(tmp_path):
-    from drake_sa.sim.systems.gaze_heatmap_recorder import open_video_writer
+    from drake_sa.viz.systems.gaze_heatmap_recorder import open_video_writer
 
     writer, path, fourcc = open_video_writer(tmp_path / "clip.mp4", 30.0, 64, 48)
     for k in range(5):

@@ -12,7 +12,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from drake_sa.sim.display_math import (
+from drake_sa.viz.display_math import (
     NUMBER_PLACES,
     arrow_parts,
     arrow_rotation,
@@ -21,7 +21,7 @@ from drake_sa.sim.display_math import (
     belief_digits,
     srgb_to_linear,
 )
-from drake_sa.sim.systems.belief_display import BAR_GAP, BAR_WIDTH, HEAD_LENGTH, BeliefDisplay
+from drake_sa.viz.systems.belief_display import BAR_GAP, BAR_WIDTH, HEAD_LENGTH, BeliefDisplay
 from tests.support.meshcat_msgpack import animations as _animations
 from tests.support.meshcat_msgpack import property_of, transform_of
 

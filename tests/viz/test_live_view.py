@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from drake_sa.humans.joystick import KEY_MAP
-from drake_sa.sim.live_view import (
+from drake_sa.viz.live_view import (
     LEGEND_LINES,
     LEGEND_PATH,
     legend_image,
@@ -182,8 +182,8 @@ def test_a_person_at_the_keys(tmp_path):
     trial and ringed on the page, the legend readable, the bars labelled, the key map's labels
     whole, the clock still until the first key and then counting, Esc a stop by the user.
     Screenshots in tmp_path."""
-    from drake_sa.sim.live_view import GOAL_PATH, legend_lines
     from drake_sa.sim.systems.trial_clock import TIME_LEFT_SLIDER
+    from drake_sa.viz.live_view import GOAL_PATH, legend_lines
 
     out = tmp_path / "out"
     process = subprocess.Popen(

@@ -4,7 +4,7 @@ import json
 import subprocess
 import sys
 
-from drake_sa.sim.bench import STAGES
+from drake_sa.tools.bench import STAGES
 
 
 def test_bench_prints_and_writes_every_figure(tmp_path):

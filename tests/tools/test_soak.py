@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from drake_sa.sim.scenario import load_scenario
-from drake_sa.sim.soak import format_report, main, run_soak, soak_scenario
+from drake_sa.tools.soak import format_report, main, run_soak, soak_scenario
 
 #: Simulated time of the suite's soak [s]: about 10 to 30 s of wall time on two cores.
 DURATION = 20.0

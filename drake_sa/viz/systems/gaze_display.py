@@ -11,7 +11,7 @@ from pydrake.geometry import Cylinder, Meshcat, Rgba, Sphere
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import Context, EventStatus, LeafSystem
 
-from drake_sa.sim.display_math import (
+from drake_sa.viz.display_math import (
     arrow_rotation,
     belief_color,
     checked_goal_markers,

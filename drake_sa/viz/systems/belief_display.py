@@ -12,7 +12,7 @@ from pydrake.geometry import Box, Cylinder, Meshcat, MeshcatCone, Rgba
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.framework import Context, EventStatus, LeafSystem
 
-from drake_sa.sim.display_math import (
+from drake_sa.viz.display_math import (
     NUMBER_PLACES,
     arrow_parts,
     arrow_rotation,
@@ -22,7 +22,7 @@ from drake_sa.sim.display_math import (
     checked_goal_markers,
     srgb_to_linear,
 )
-from drake_sa.sim.live_view import board_object, facing, text_board
+from drake_sa.viz.live_view import board_object, facing, text_board
 
 #: Size of a bar's square cross-section [m].
 BAR_WIDTH = 0.03
@@ -79,7 +79,7 @@ class BeliefDisplay(LeafSystem):
     With ``labels``, beside each bar a label facing the camera names the object and writes its
     probability to two decimals (``labels/{goal}``). Meshcat animates properties but not
     textures, so the number is built from glyph boards, one per digit a place can show
-    (:data:`~drake_sa.sim.display_math.NUMBER_PLACES`), of which the publish shows one per
+    (:data:`~drake_sa.viz.display_math.NUMBER_PLACES`), of which the publish shows one per
     place: the recording plays the numbers too. A glyph's visibility is sent when it changes
     (and all of them at initialization), so the recording holds a keyframe per change, not per
     publish for each of the 22 digit glyphs of each goal.

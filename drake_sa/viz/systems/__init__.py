@@ -1,0 +1,1 @@
+"""LeafSystems that draw a trial: BeliefDisplay, GazeDisplay, GazeHeatmapRecorder."""
