@@ -1,8 +1,8 @@
 """The boundaries the package's layout promises: which way imports go, and where Drake enters.
 
 Domains in dependency order (a module imports only from its own domain and those before it):
-common → autonomy → trackers → humans → gaze → evaluation → viz → sim → tools → study → cli. Before
-viz/, pydrake enters only in a domain's ``systems/`` package; nothing imports ``cli``.
+common → autonomy → trackers → humans → gaze → evaluation → viz → robot → sim → tools → study → cli.
+Before viz/, pydrake enters only in a domain's ``systems/`` package; nothing imports ``cli``.
 """
 
 from __future__ import annotations
@@ -18,13 +18,14 @@ import pytest
 from tests.support import REPO, manual_text
 
 PACKAGE = REPO / "drake_sa"
-DOMAINS = ("common", "autonomy", "trackers", "humans", "gaze", "evaluation", "viz", "sim", "tools",
-           "study", "cli")
+DOMAINS = ("common", "autonomy", "trackers", "humans", "gaze", "evaluation", "viz", "robot", "sim",
+           "tools", "study", "cli")
 #: Imported by everyone (the exceptions' root and the version).
 ROOT_MODULES = ("drake_sa", "drake_sa.errors")
-#: Modules of viz/ and sim/ that must stay free of Drake: the command line reads them for its
-#: choices, and the display math is tested without a diagram.
-PURE_SIM_MODULES = ("drake_sa.sim.conditions", "drake_sa.viz.display_math")
+#: Modules of viz/, robot/ and sim/ that must stay free of Drake: the command line reads them for
+#: its choices, and the display and hull math is tested without a diagram.
+PURE_SIM_MODULES = ("drake_sa.sim.conditions", "drake_sa.viz.display_math", "drake_sa.robot.hull",
+                    "drake_sa.robot.config")
 
 
 def _module_name(path: Path) -> str:

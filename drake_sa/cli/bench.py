@@ -6,8 +6,8 @@ import argparse
 import json
 
 from drake_sa.cli.outputs import check_out_file, integer, nonempty_path, number
+from drake_sa.common.yaml_schema import Range
 from drake_sa.errors import OptionError
-from drake_sa.sim.yaml_schema import Range
 
 #: Simulated seconds per repeat: an hour at most (a typo guard; the defaults are 3 s and 1 s).
 SIM_TIME = number(Range(0.0, 3600.0, "s", "simulated seconds per repeat", lo_open=True))
@@ -41,7 +41,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     if args.json is not None:  # before the minutes of measuring, not after
         check_out_file(args.json, "--json")
-    from drake_sa.sim.world_camera import renderer_problem
+    from drake_sa.gaze.systems.world_camera import renderer_problem
     from drake_sa.tools.bench import run_bench
 
     problem = renderer_problem(args.renderer)

@@ -12,8 +12,8 @@ import tempfile
 import typing
 from pathlib import Path
 
+from drake_sa.common.yaml_schema import Range
 from drake_sa.errors import OptionError
-from drake_sa.sim.yaml_schema import Range
 
 # Two rows of drake_sa.sim.scenario's table, repeated here (a test keeps them equal) because
 # importing the scenario module loads Drake, and parsing the command line must not.

@@ -29,6 +29,7 @@ import numpy as np
 
 from drake_sa.cli.outputs import check_out_dir, check_out_file, integer, nonempty_path, number
 from drake_sa.common.confidence import DEFAULT_MIN_CONFIDENCE
+from drake_sa.common.yaml_schema import Range
 from drake_sa.errors import ReplayError
 from drake_sa.evaluation.fitting import OBJECTIVES, cross_validate, fit_baseline, fit_model
 from drake_sa.evaluation.replay import (
@@ -50,7 +51,6 @@ from drake_sa.evaluation.replay import (
 )
 from drake_sa.gaze.attention import PARAMS_FILE, AttentionParams, params_record
 from drake_sa.gaze.likelihood import sigma_pixels
-from drake_sa.sim.yaml_schema import Range
 from drake_sa.trackers.episodes import Episode, read_episode
 
 _log = logging.getLogger(__name__)

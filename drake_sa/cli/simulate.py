@@ -15,9 +15,9 @@ from drake_sa.cli.outputs import (
     setting,
 )
 from drake_sa.common.paths import DEFAULT_SCENARIO
+from drake_sa.common.yaml_schema import Range
 from drake_sa.errors import OptionError, ScenarioError
 from drake_sa.sim.conditions import CONDITIONS, GAZE_CONDITIONS, USER_KINDS
-from drake_sa.sim.yaml_schema import Range
 
 #: --realtime: a target rate (or 0, as fast as possible). Below 0.1 a trial is a slide show (the
 #: default 30 s one would take over 5 minutes; 1e-9 never ended); above 100, a typo.

@@ -20,9 +20,9 @@ from drake_sa.cli.outputs import (
     setting,
 )
 from drake_sa.common.paths import DEFAULT_SCENARIO
+from drake_sa.common.yaml_schema import Range
 from drake_sa.errors import OptionError
 from drake_sa.sim.conditions import CONDITIONS, PAPER_CONDITIONS
-from drake_sa.sim.yaml_schema import Range
 
 # The counts' upper bounds are typo guards: 10,000 users of 4 scenes and 3 conditions are
 # already 120,000 trials (about a week at 15-20 trials a minute).

@@ -24,15 +24,15 @@ from drake_sa.autonomy.systems.goal_evaluator import GoalEvaluator
 from drake_sa.common.seeding import random_stream
 from drake_sa.errors import ScenarioError
 from drake_sa.humans.joystick import joystick_scaling
+from drake_sa.humans.systems.assistance_gate import AssistanceGate
 from drake_sa.humans.systems.joystick_input import JoystickInput
 from drake_sa.humans.systems.joystick_user_model import JoystickUserModel
 from drake_sa.humans.systems.meshcat_joystick import MeshcatJoystick
+from drake_sa.humans.systems.trial_clock import TrialClock
 from drake_sa.sim.conditions import Condition, UserKind
 from drake_sa.sim.gaze_pipeline import GazePorts, add_gaze_pipeline
 from drake_sa.sim.scenario import Scenario
 from drake_sa.sim.station import Station, build_station
-from drake_sa.sim.systems.assistance_gate import AssistanceGate
-from drake_sa.sim.systems.trial_clock import TrialClock
 from drake_sa.viz.live_view import mark_goal
 from drake_sa.viz.systems.belief_display import BeliefDisplay
 

@@ -31,7 +31,7 @@ from drake_sa.gaze.systems.live_gaze import LiveGaze
 from drake_sa.gaze.systems.recorded_gaze import RecordedPupilGaze
 from drake_sa.humans.eye_params import params_with
 from drake_sa.humans.systems.simulated_eyes import SimulatedEyes
-from drake_sa.sim.protection_zone import table_top
+from drake_sa.robot.protection_zone import table_top
 from drake_sa.sim.scenario import Scenario
 from drake_sa.sim.station import Station
 from drake_sa.trackers.pupil_network import PupilGazeClient

@@ -44,17 +44,17 @@ from drake_sa.autonomy.grasps import (
 from drake_sa.common.paths import MODELS_DIR
 from drake_sa.common.seeding import random_stream
 from drake_sa.errors import ScenarioError, UnreachableGoal
+from drake_sa.gaze.systems.world_camera import add_world_camera, world_camera_intrinsics
 from drake_sa.humans.systems.head_pose_source import HeadPoseSource
-from drake_sa.sim.hull import lift_above
-from drake_sa.sim.protection_zone import protection_zone
-from drake_sa.sim.reachability import reachable_targets
+from drake_sa.robot.hull import lift_above
+from drake_sa.robot.protection_zone import protection_zone
+from drake_sa.robot.reachability import reachable_targets
+from drake_sa.robot.systems.end_effector_pose import EndEffectorPose
+from drake_sa.robot.systems.following_error_guard import FollowingErrorGuard
+from drake_sa.robot.systems.joint_limit_monitor import JointLimitMonitor
+from drake_sa.robot.systems.servo_reference import ServoReference
+from drake_sa.robot.systems.twist_to_pose_target import ProtectionZone, TwistToPoseTarget
 from drake_sa.sim.scenario import Scenario
-from drake_sa.sim.systems.end_effector_pose import EndEffectorPose
-from drake_sa.sim.systems.following_error_guard import FollowingErrorGuard
-from drake_sa.sim.systems.joint_limit_monitor import JointLimitMonitor
-from drake_sa.sim.systems.servo_reference import ServoReference
-from drake_sa.sim.systems.twist_to_pose_target import ProtectionZone, TwistToPoseTarget
-from drake_sa.sim.world_camera import add_world_camera, world_camera_intrinsics
 
 _log = logging.getLogger(__name__)
 
@@ -282,7 +282,7 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None,
     ee_frame = plant.GetFrameByName(scenario.robot.ee_frame, robot)
     X_WB = plant.GetFrameByName(scenario.robot.base_frame, robot).CalcPoseInWorld(context)
     control_plant = _make_control_plant(scenario, X_WB)
-    zone = protection_zone(plant, scene_graph, scenario, robot)
+    zone = protection_zone(plant, scene_graph, scenario.robot, robot)
     # What IK's answers depend on besides the target: the arm's model and where it stands.
     arm_key = (_robot_url(scenario), scenario.robot.base_frame, X_WB.GetAsMatrix4().tobytes())
     make_goals = functools.partial(_make_goals, plant, scene_graph, scenario=scenario,

@@ -33,9 +33,9 @@ from drake_sa.evaluation.metrics import (
 )
 from drake_sa.humans.eye_params import TARGETS, GazeLabel
 from drake_sa.humans.joystick import joystick_scaling
+from drake_sa.robot.systems.joint_limit_monitor import JointLimitMonitor
 from drake_sa.sim.diagram import TrialDiagram, build_diagram
 from drake_sa.sim.scenario import Scenario
-from drake_sa.sim.systems.joint_limit_monitor import JointLimitMonitor
 from drake_sa.trackers.episodes import Episode
 
 _ARM_JOINTS = 7

@@ -51,12 +51,12 @@ STAGE_FILES = {
     "eyes": ("humans/systems/simulated_eyes.py", "humans/systems/head_pose_source.py",
              "gaze/systems/gaze_camera.py"),
     # The world camera's sampler evaluates the RgbdSensor's image: its time is the render.
-    "render": ("sim/world_camera.py",),
+    "render": ("gaze/systems/world_camera.py",),
     "detection": ("gaze/systems/fiducial_localizer.py",),
     "likelihood": ("gaze/systems/fixation_likelihood.py", "gaze/systems/gripper_gaze_weight.py"),
     "belief": ("autonomy/systems/goal_belief_estimator.py", "autonomy/systems/goal_evaluator.py"),
     "controller": ("autonomy/systems/assistance_controller.py",
-                   "sim/systems/twist_to_pose_target.py", "sim/systems/end_effector_pose.py"),
+                   "robot/systems/twist_to_pose_target.py", "robot/systems/end_effector_pose.py"),
 }
 STAGES = ("plant", "diff_ik", *STAGE_FILES, "meshcat")
 
@@ -204,7 +204,7 @@ def policy_tick_seconds(num_targets: int, repeats: int, seed: int = 0) -> float:
 def run_bench(sim_time: float = 3.0, render_time: float = 1.0, repeats: int = 3,
               renderer: str = "vtk") -> dict:
     """Every figure of ``drake-sa bench`` (see the module docstring); ``renderer`` draws the
-    rendered cases (one per process, see :mod:`drake_sa.sim.world_camera`)."""
+    rendered cases (one per process, see :mod:`drake_sa.gaze.systems.world_camera`)."""
     logging.disable(logging.WARNING)
     try:
         report = interleaved_realtime_factors(sim_time, render_time, repeats, renderer)

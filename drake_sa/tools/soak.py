@@ -5,7 +5,7 @@ direction uniformly (at the scripted user's magnitude, so mostly full deflection
 and longer pauses than the default user, so the arm starts, stops and reverses on every joint
 all the time, at full speed, into the table, the objects and the joints' limits. No grasp ever
 counts as reached, so the trial runs to the end. The safety monitor
-(:class:`~drake_sa.sim.systems.joint_limit_monitor.JointLimitMonitor`) measures every control
+(:class:`~drake_sa.robot.systems.joint_limit_monitor.JointLimitMonitor`) measures every control
 tick; the trace's joint angles are measured again here, independently of it, by finite
 differences.
 
@@ -27,9 +27,9 @@ import numpy as np
 
 from drake_sa.common.paths import DEFAULT_SCENARIO
 from drake_sa.errors import DrakeSaError
+from drake_sa.robot.systems.joint_limit_monitor import STOP_SPEED_RATIO
 from drake_sa.sim.conditions import CONDITIONS
 from drake_sa.sim.scenario import Scenario, load_scenario
-from drake_sa.sim.systems.joint_limit_monitor import STOP_SPEED_RATIO
 from drake_sa.sim.trial import TrialResult, run_trial
 
 #: One hour of simulated use.

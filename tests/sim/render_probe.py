@@ -1,5 +1,5 @@
 """One renderer's view, for tests that compare renderers (run as a script, one renderer per
-process, see drake_sa.sim.world_camera).
+process, see drake_sa.gaze.systems.world_camera).
 
 ``python tests/sim/render_probe.py trial vtk|gl OUT.npy`` writes the default scenario's first
 world-camera frame (grey) to OUT.npy and prints JSON: the markers detected in it, and the
@@ -33,7 +33,7 @@ def sphere_on_axis(renderer: str, width: int = 640, height: int = 480,
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.sensors import CameraInfo
 
-    from drake_sa.sim.world_camera import make_render_engine
+    from drake_sa.gaze.systems.world_camera import make_render_engine
 
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)

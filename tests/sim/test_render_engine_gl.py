@@ -1,7 +1,7 @@
 """Drake's GL renderer draws the world camera as VTK does: the same pixel convention, the same
 markers found where VTK's image has them, the camera pose to the same few millimetres.
 
-A process renders with one of them (drake_sa.sim.world_camera), so each renderer runs
+A process renders with one of them (drake_sa.gaze.systems.world_camera), so each renderer runs
 tests/sim/render_probe.py in a process of its own; GL's under an X display: $DISPLAY, or a
 private Xvfb started here.
 """

@@ -1,4 +1,4 @@
-"""Tests of the scenario loader (drake_sa.sim.scenario, drake_sa.sim.yaml_schema), its ranges
+"""Tests of the scenario loader (drake_sa.sim.scenario, drake_sa.common.yaml_schema), its ranges
 and its CLI errors.
 
 The bad files are the default scenario with one realistic edit, so each test also shows that
@@ -17,6 +17,7 @@ from pathlib import Path
 
 import pytest
 
+from drake_sa.common.yaml_schema import Range
 from drake_sa.sim.scenario import (
     CHOICES,
     DEFAULT_SCENARIO,
@@ -29,7 +30,6 @@ from drake_sa.sim.scenario import (
     load_scenario,
     validate_scenario,
 )
-from drake_sa.sim.yaml_schema import Range
 
 DEFAULT_TEXT = DEFAULT_SCENARIO.read_text()
 
@@ -515,7 +515,7 @@ def test_a_folder_is_not_a_scenario(tmp_path):
 
 
 def test_the_index_knows_each_keys_line():
-    from drake_sa.sim.yaml_schema import check_yaml
+    from drake_sa.common.yaml_schema import check_yaml
 
     index = check_yaml(DEFAULT_TEXT, Scenario, "s.yaml")
     assert index.lines["duration"] == line_of(DEFAULT_TEXT, "duration: 30.0")

@@ -13,7 +13,7 @@ from pydrake.multibody.math import SpatialVelocity
 
 from drake_sa.autonomy.grasps import FINGER_BOXES_E, WRIST_BOX_E, hand_way_in_clearances
 from drake_sa.common.rotations import rotation_angle
-from drake_sa.sim.reachability import ANGLE_TOLERANCE, POSITION_TOLERANCE, solve_target_ik
+from drake_sa.robot.reachability import ANGLE_TOLERANCE, POSITION_TOLERANCE, solve_target_ik
 from drake_sa.sim.scenario import load_scenario
 from drake_sa.sim.station import Station, build_station
 from tests.support import REPO

@@ -14,10 +14,10 @@ from pydrake.math import RigidTransform, RotationMatrix
 from drake_sa.humans.joystick import joystick_scaling
 from drake_sa.humans.systems.joystick_input import JoystickInput
 from drake_sa.humans.systems.joystick_user_model import JoystickUserModel
+from drake_sa.robot.systems.end_effector_pose import EndEffectorPose
+from drake_sa.robot.systems.twist_to_pose_target import TwistToPoseTarget
 from drake_sa.sim.scenario import UserConfig, load_scenario
 from drake_sa.sim.station import build_station
-from drake_sa.sim.systems.end_effector_pose import EndEffectorPose
-from drake_sa.sim.systems.twist_to_pose_target import TwistToPoseTarget
 
 EE_FRAME = "j2s7s300_end_effector"
 #: Kinova's DH check configuration and its end-effector position in the base (= world) frame.

@@ -182,7 +182,7 @@ def test_a_person_at_the_keys(tmp_path):
     trial and ringed on the page, the legend readable, the bars labelled, the key map's labels
     whole, the clock still until the first key and then counting, Esc a stop by the user.
     Screenshots in tmp_path."""
-    from drake_sa.sim.systems.trial_clock import TIME_LEFT_SLIDER
+    from drake_sa.humans.systems.trial_clock import TIME_LEFT_SLIDER
     from drake_sa.viz.live_view import GOAL_PATH, legend_lines
 
     out = tmp_path / "out"

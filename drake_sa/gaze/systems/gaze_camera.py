@@ -2,7 +2,7 @@
 
 A head-mounted tracker (Pupil Core) reports gaze as a point on its world camera's image. Here
 :class:`GazeCamera` projects the simulated eyes' gaze direction (in the head frame H, which the
-world camera rides on: :mod:`drake_sa.sim.world_camera`) through the camera's intrinsics, so the
+world camera rides on: :mod:`drake_sa.gaze.systems.world_camera`) through the camera's intrinsics, so the
 gaze point and the rendered markers are in one pixel frame. Pixels are OpenCV's (see
 :mod:`drake_sa.gaze.fiducials`): (u, v) = (column, row), the top-left pixel's centre at (0, 0).
 """

@@ -37,16 +37,16 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from drake_sa.gaze import fiducials as F
 from drake_sa.gaze.systems.gaze_camera import GazeCamera, direction_to_pixel
-from drake_sa.humans.head_motion import base_head_pose, look_at
-from drake_sa.humans.systems.head_pose_source import FRAME_NAME, SOURCE_NAME, HeadPoseSource
-from drake_sa.sim.scenario import load_scenario
-from drake_sa.sim.station import make_parser
-from drake_sa.sim.world_camera import (
+from drake_sa.gaze.systems.world_camera import (
     CLEAR_COLOR,
     WORLD_RENDERER_NAME,
     WorldCamera,
     add_world_camera,
 )
+from drake_sa.humans.head_motion import base_head_pose, look_at
+from drake_sa.humans.systems.head_pose_source import FRAME_NAME, SOURCE_NAME, HeadPoseSource
+from drake_sa.sim.scenario import load_scenario
+from drake_sa.sim.station import make_parser
 
 WIDTH, HEIGHT, FOV_Y, FPS = 1280, 720, math.radians(60.0), 30.0
 #: A second head pose: 14 cm and 4.4 degrees from the base pose, the view turned right.

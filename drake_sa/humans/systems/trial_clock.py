@@ -9,7 +9,7 @@ import numpy as np
 from pydrake.geometry import Meshcat
 from pydrake.systems.framework import Context, DiscreteValues, EventStatus, LeafSystem
 
-from drake_sa.sim.systems.assistance_gate import engaged
+from drake_sa.humans.systems.assistance_gate import engaged
 
 #: The Meshcat panel's read-out of the time left in seconds (a slider the clock sets; Drake's
 #: Meshcat has controls but no text element, and a slider shows its value). Short: the panel
@@ -22,7 +22,7 @@ SHOW_PERIOD = 0.1
 
 def clock_start(start: float, t: float, V_user: np.ndarray, wait: float) -> float:
     """When the clock started: ``start`` once it has (not NaN), else now if the user's twist is
-    an input (:func:`~drake_sa.sim.systems.assistance_gate.engaged`) or ``wait`` s have gone by
+    an input (:func:`~drake_sa.humans.systems.assistance_gate.engaged`) or ``wait`` s have gone by
     without one, else NaN."""
     if not math.isnan(start):
         return start
@@ -41,7 +41,7 @@ class TrialClock(LeafSystem):
     """The trial's time limit, counted from the person's first input.
 
     A person at the Meshcat page needs a while to find the keys; the arm stays still until
-    their first input (:class:`~drake_sa.sim.systems.assistance_gate.AssistanceGate`), and so
+    their first input (:class:`~drake_sa.humans.systems.assistance_gate.AssistanceGate`), and so
     does this clock: it starts at the first control tick at which the user's twist is an input,
     or after ``wait`` s without one. The trial ends once ``time_left`` reaches 0 (trial.py's
     monitor). With a ``meshcat``, every :data:`SHOW_PERIOD` it sets the panel's

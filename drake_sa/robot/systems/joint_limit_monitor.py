@@ -38,7 +38,7 @@ class JointLimitMonitor(LeafSystem):
     the plant's 2 ms steps do not divide the 25 ms tick, so such a difference spans 24 or 26 ms
     and reads up to 4% off. A speed over ``stop_ratio`` times a limit is a breach: from that
     tick on the monitor passes a zero twist on (``V_WE_safe``) and sets ``stopped``, on which
-    the servo's reference (:class:`~drake_sa.sim.systems.servo_reference.ServoReference`)
+    the servo's reference (:class:`~drake_sa.robot.systems.servo_reference.ServoReference`)
     brings the arm to rest from where it is measured and holds it there; one warning says
     when, which joint and how fast.
 

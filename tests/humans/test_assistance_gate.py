@@ -8,9 +8,9 @@ from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import Simulator
 
 from drake_sa.humans.joystick import KEY_MAP
+from drake_sa.humans.systems.assistance_gate import AssistanceGate, engaged
 from drake_sa.sim.diagram import build_diagram
 from drake_sa.sim.scenario import load_scenario
-from drake_sa.sim.systems.assistance_gate import AssistanceGate, engaged
 
 V_COMMAND = np.array([0.0, 0.0, 0.1, 0.05, 0.0, 0.0])
 

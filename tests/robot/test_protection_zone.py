@@ -9,7 +9,7 @@ import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.analysis import Simulator
 
-from drake_sa.sim.hull import (
+from drake_sa.robot.hull import (
     Hull,
     box_shape,
     capsule_shape,
@@ -21,8 +21,8 @@ from drake_sa.sim.hull import (
     support,
     support_point,
 )
-from drake_sa.sim.protection_zone import protection_zone, table_top
-from drake_sa.sim.reachability import solve_target_ik
+from drake_sa.robot.protection_zone import protection_zone, table_top
+from drake_sa.robot.reachability import solve_target_ik
 from drake_sa.sim.scenario import load_scenario
 from drake_sa.sim.station import build_station
 
@@ -91,7 +91,7 @@ def jaco():
     try:
         scenario = load_scenario()
         station = build_station(scenario)
-        zone = protection_zone(station.plant, station.scene_graph, scenario, station.robot)
+        zone = protection_zone(station.plant, station.scene_graph, scenario.robot, station.robot)
         return scenario, station, zone.hand
     finally:
         logging.disable(logging.NOTSET)
@@ -134,8 +134,7 @@ def _drive(table_clearance, q_arm, V, duration):
     scenario.robot.table_clearance = table_clearance
     station = build_station(scenario)
     zone = protection_zone(station.plant, station.scene_graph,
-                           dataclasses.replace(scenario, robot=dataclasses.replace(
-                               scenario.robot, table_clearance=0.0)), station.robot)
+                           dataclasses.replace(scenario.robot, table_clearance=0.0), station.robot)
     top = zone.z_min
     if q_arm is None:
         # E's approach axis down, its origin 8 cm above the top: the finger tips 3.27 cm below.

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from drake_sa.sim.systems.following_error_guard import (
+from drake_sa.robot.systems.following_error_guard import (
     FollowingErrorGuard,
     following_error_exceeded,
     restart_configuration,

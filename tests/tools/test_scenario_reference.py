@@ -4,11 +4,11 @@ import dataclasses
 
 from drake_sa.humans.eye_params import GazeUserParams
 from drake_sa.sim import scenario as sc
-from drake_sa.sim.scenario_reference import PAGE, field_comments, main, reference_page
+from drake_sa.tools.scenario_reference import PAGE, field_comments, main, reference_page
 
 
 def test_the_page_is_current():
-    # If this fails after a config change: python -m drake_sa.sim.scenario_reference
+    # If this fails after a config change: python -m drake_sa.tools.scenario_reference
     assert PAGE.read_text(encoding="utf-8") == reference_page()
     assert main(["--check"]) == 0
 

@@ -13,8 +13,8 @@ from pydrake.geometry import Meshcat
 from drake_sa.cli.simulate import trial_outcome
 from drake_sa.humans.joystick import KEY_MAP
 from drake_sa.humans.systems.meshcat_joystick import STOP_BUTTON
+from drake_sa.humans.systems.trial_clock import TIME_LEFT_SLIDER, TrialClock, clock_start, time_left
 from drake_sa.sim.scenario import load_scenario
-from drake_sa.sim.systems.trial_clock import TIME_LEFT_SLIDER, TrialClock, clock_start, time_left
 from drake_sa.sim.trial import run_trial
 from tests.humans.test_human_input import Browser
 

@@ -12,7 +12,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import Context, LeafSystem
 
-from drake_sa.sim.hull import Hull, lift_above, limit_descent, lowest_point_height, support_point
+from drake_sa.robot.hull import Hull, lift_above, limit_descent, lowest_point_height, support_point
 
 #: A link near the table may come down on it no faster than an exponential approach with this
 #: time constant [s]: at 2 cm, 0.2 m/s (the joystick's full speed), and slower as it gets closer.
@@ -42,7 +42,7 @@ class TwistToPoseTarget(LeafSystem):
     runs away, and a zero twist holds the arm exactly where it was commanded.
 
     With a :class:`ProtectionZone` the target keeps the arm above the table (see
-    :mod:`drake_sa.sim.hull`): the twist loses what would bring a link (the upper arm, the
+    :mod:`drake_sa.robot.hull`): the twist loses what would bring a link (the upper arm, the
     elbow, the wrist) down on it faster than :data:`DESCENT_TIME_CONSTANT` allows, through the
     arm's Jacobians at the commanded configuration, and the target is raised until no part of
     the hand is below the zone's height. A twist into the table slides the arm along above it.

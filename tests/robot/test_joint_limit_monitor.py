@@ -8,7 +8,7 @@ import logging
 import numpy as np
 import pytest
 
-from drake_sa.sim.systems.joint_limit_monitor import (
+from drake_sa.robot.systems.joint_limit_monitor import (
     STOP_SPEED_RATIO,
     JointLimitMonitor,
     outside_limits,

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from drake_sa.sim import reachability
+from drake_sa.robot import reachability
 
 
 def test_reachable_targets_remembers_each_answer_per_arm(monkeypatch):

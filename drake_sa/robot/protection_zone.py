@@ -1,7 +1,7 @@
 """The station's protection zone over the table, from the plant's geometry: the table top's
 height and the arm's collision shapes (the hand in the end-effector frame, each other link in
-its own), for :class:`~drake_sa.sim.systems.twist_to_pose_target.TwistToPoseTarget` and the
-grasp targets (the math is in :mod:`drake_sa.sim.hull`)."""
+its own), for :class:`~drake_sa.robot.systems.twist_to_pose_target.TwistToPoseTarget` and the
+grasp targets (the math is in :mod:`drake_sa.robot.hull`)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,8 @@ from pydrake.multibody.tree import Body, Frame, ModelInstanceIndex
 from pydrake.systems.framework import Context
 
 from drake_sa.errors import ScenarioError
-from drake_sa.sim.hull import (
+from drake_sa.robot.config import RobotConfig
+from drake_sa.robot.hull import (
     Hull,
     box_shape,
     capsule_shape,
@@ -20,8 +21,7 @@ from drake_sa.sim.hull import (
     lowest_point_height,
     sphere_shape,
 )
-from drake_sa.sim.scenario import Scenario
-from drake_sa.sim.systems.twist_to_pose_target import ProtectionZone
+from drake_sa.robot.systems.twist_to_pose_target import ProtectionZone
 
 
 def table_top(plant: MultibodyPlant, scene_graph: SceneGraph) -> tuple[np.ndarray, np.ndarray]:
@@ -82,17 +82,17 @@ def collision_hull(plant: MultibodyPlant, scene_graph: SceneGraph, bodies: list[
     return Hull.concatenate(parts)
 
 
-def protection_zone(plant: MultibodyPlant, scene_graph: SceneGraph, scenario: Scenario,
+def protection_zone(plant: MultibodyPlant, scene_graph: SceneGraph, config: RobotConfig,
                     robot: ModelInstanceIndex) -> ProtectionZone | None:
     """The zone that keeps the arm ``robot.table_clearance`` above the table top (None without
     a clearance or a table). Besides the hand it protects every other link of the arm with
     collision geometry whose lowest point starts above that height: not the base, which
     stands at the table's height where the arm is mounted."""
-    if scenario.robot.table_clearance is None or not plant.HasModelInstanceNamed("table"):
+    if config.table_clearance is None or not plant.HasModelInstanceNamed("table"):
         return None
-    z_min = float(table_top(plant, scene_graph)[0][2] + scenario.robot.table_clearance)
+    z_min = float(table_top(plant, scene_graph)[0][2] + config.table_clearance)
     context = plant.CreateDefaultContext()
-    frame_E = plant.GetFrameByName(scenario.robot.ee_frame, robot)
+    frame_E = plant.GetFrameByName(config.ee_frame, robot)
     hand = _hand_bodies(plant, frame_E.body())
     links = {}
     for index in plant.GetBodyIndices(robot):

@@ -11,9 +11,7 @@ import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.primitives import StateInterpolatorWithDiscreteDerivative
 
-from drake_sa.sim.scenario import load_scenario
-from drake_sa.sim.station import build_station
-from drake_sa.sim.systems.servo_reference import (
+from drake_sa.robot.systems.servo_reference import (
     ACCELERATION_PER_SPEED_LIMIT,
     CONTACT_HOLD_S,
     ServoReference,
@@ -25,6 +23,8 @@ from drake_sa.sim.systems.servo_reference import (
     speed_limited,
     stopping_point,
 )
+from drake_sa.sim.scenario import load_scenario
+from drake_sa.sim.station import build_station
 from drake_sa.sim.trial import joint_limit_metrics
 
 PERIOD = 0.025

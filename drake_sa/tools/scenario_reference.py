@@ -6,7 +6,7 @@ Every key a scenario file may hold, with its default, its range and unit (the ch
 a test compares the page with what this module writes, so a field added, renamed or re-ranged
 shows up in the docs or fails the suite.
 
-    python -m drake_sa.sim.scenario_reference [--check]
+    python -m drake_sa.tools.scenario_reference [--check]
 """
 
 from __future__ import annotations
@@ -115,7 +115,7 @@ def reference_page() -> str:
              "Every key a scenario file may hold (`diagrams/*.yaml`), with the default a file "
              "that leaves it out gets, the range or choices the checker holds it to, and what "
              "it means. This page is generated from the typed configs "
-             "(`python -m drake_sa.sim.scenario_reference` in the checkout's environment "
+             "(`python -m drake_sa.tools.scenario_reference` in the checkout's environment "
              "rewrites it; a test keeps it current). "
              "Any key can also be set for one run with `--set KEY=VALUE` on `simulate` and "
              "`study` (the value is YAML: `--set user.modal=true`, "

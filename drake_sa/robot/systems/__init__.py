@@ -1,0 +1,3 @@
+"""LeafSystems of the arm: EndEffectorPose, TwistToPoseTarget, ServoReference,
+FollowingErrorGuard, JointLimitMonitor.
+"""

@@ -1,3 +1,0 @@
-"""LeafSystems of the station and the trial: EndEffectorPose, TwistToPoseTarget, ServoReference,
-FollowingErrorGuard, JointLimitMonitor, AssistanceGate, TrialClock.
-"""
