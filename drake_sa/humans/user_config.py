@@ -8,6 +8,22 @@ its people around it.
 # No `from __future__ import annotations` here: Drake's YAML loader reads the field types.
 import dataclasses
 
+from drake_sa.common.modes import Mode
+
+
+class UserKind(Mode):
+    """Who is at the joystick."""
+
+    #: The reference's scripted user: straight to its goal's nearest grasp.
+    SCRIPTED = "scripted"
+    #: The noisy-rational (Boltzmann) simulated user with delay, pauses and noise.
+    NOISY = "noisy"
+    #: A person at the Meshcat page's keyboard or gamepad.
+    MESHCAT = "meshcat"
+
+
+USER_KINDS = UserKind.names()
+
 
 @dataclasses.dataclass
 class UserConfig:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from drake_sa.autonomy.assistance import AssistancePolicy
 from drake_sa.common.modes import Mode
+from drake_sa.humans.user_config import USER_KINDS, UserKind
 
 
 class Condition(Mode):
@@ -45,18 +46,6 @@ PAPER_CONDITIONS = ("teleop", "shared", "shared_gaze")
 REFERENCE_CONDITION = "shared"
 
 
-class UserKind(Mode):
-    """Who is at the joystick."""
-
-    #: The reference's scripted user: straight to its goal's nearest grasp.
-    SCRIPTED = "scripted"
-    #: The noisy-rational (Boltzmann) simulated user with delay, pauses and noise.
-    NOISY = "noisy"
-    #: A person at the Meshcat page's keyboard or gamepad.
-    MESHCAT = "meshcat"
-
-
-USER_KINDS = UserKind.names()
 
 
 class GazeSourceKind(Mode):

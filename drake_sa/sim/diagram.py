@@ -12,24 +12,22 @@ from pathlib import Path
 
 import numpy as np
 from pydrake.geometry import Meshcat, MeshcatVisualizer
-from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
+from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
 
-from drake_sa.autonomy.assistance import OverrideParams
 from drake_sa.autonomy.goal_policy import TargetSet
-from drake_sa.autonomy.huber import FIX_MAGNITUDE_PARAMS, REFERENCE_PARAMS, HuberParams
-from drake_sa.autonomy.systems.assistance_controller import AssistanceController
-from drake_sa.autonomy.systems.goal_belief_estimator import GoalBeliefEstimator
-from drake_sa.autonomy.systems.goal_evaluator import GoalEvaluator
+from drake_sa.autonomy.systems.shared_autonomy import (
+    add_assistance,
+    add_goal_belief,
+    add_goal_evaluator,
+)
 from drake_sa.common.seeding import random_stream
 from drake_sa.errors import ScenarioError
 from drake_sa.humans.joystick import joystick_scaling
 from drake_sa.humans.systems.assistance_gate import AssistanceGate
-from drake_sa.humans.systems.joystick_input import JoystickInput
-from drake_sa.humans.systems.joystick_user_model import JoystickUserModel
-from drake_sa.humans.systems.meshcat_joystick import MeshcatJoystick
+from drake_sa.humans.systems.person import add_person
 from drake_sa.humans.systems.trial_clock import TrialClock
-from drake_sa.sim.conditions import Condition, UserKind
+from drake_sa.sim.conditions import Condition
 from drake_sa.sim.gaze_pipeline import GazePorts, add_gaze_pipeline
 from drake_sa.sim.scenario import Scenario
 from drake_sa.sim.station import Station, build_station
@@ -86,56 +84,27 @@ def build_diagram(scenario: Scenario, condition: str = "teleop",
     scaling = joystick_scaling(scenario.controller.max_linear_speed,
                                scenario.controller.max_angular_speed)
 
-    if scenario.user.kind == UserKind.MESHCAT:
-        if meshcat is None:
-            raise ScenarioError("user.kind: a Meshcat user needs Meshcat (drop --no-meshcat)")
-        user = builder.AddNamedSystem("user", MeshcatJoystick(meshcat, period))
-    else:
-        user = builder.AddNamedSystem("user", JoystickUserModel(
-            targets.p_WT, targets.R_WT, scenario.user,
-            scripted=scenario.user.kind == UserKind.SCRIPTED, goal_of_target=targets.goal_of_target,
-            true_goal=true_goal, goal_names=[g.name for g in station.goals], period=period,
-            scaling=scaling, seed=scenario.seed))
-    joystick = builder.AddNamedSystem("joystick", JoystickInput(scaling, period))
     X_WE = station.diagram.GetOutputPort("X_WE")
-    if user.num_input_ports():  # a simulated user watches the hand; a person watches Meshcat
-        builder.Connect(X_WE, user.GetInputPort("X_WE"))
-    builder.Connect(user.GetOutputPort("deflection"), joystick.GetInputPort("deflection"))
-    user_twist = joystick.GetOutputPort("V_WE_user")
-    clock = None
-    if scenario.user.kind == UserKind.MESHCAT:
-        clock = builder.AddNamedSystem("clock", TrialClock(scenario.duration, period,
-                                                           input_wait_s, meshcat))
-        builder.Connect(user_twist, clock.GetInputPort("V_WE_user"))
+    person = add_person(builder, scenario.user, X_WE, targets, [g.name for g in station.goals],
+                        true_goal, scaling, period, scenario.seed, scenario.duration, meshcat,
+                        input_wait_s)
+    user_twist = person.user_twist
 
     # The belief runs in every condition, so each trial's trace shows what the robot would infer.
-    controller_config, belief_config = scenario.controller, scenario.belief
+    controller_config = scenario.controller
     gaze = None
     if with_gaze:
-        gaze = add_gaze_pipeline(
-            builder, scenario, station, X_WE, user_twist,
-            user.GetOutputPort("goal") if user.HasOutputPort("goal") else None, true_goal,
-            meshcat, video_path)
-    def add_evaluator(name: str, params: HuberParams) -> OutputPort:
-        evaluator = builder.AddNamedSystem(name, GoalEvaluator(
-            targets, params, controller_config.aggregate, controller_config.softmin_temperature))
-        builder.Connect(X_WE, evaluator.GetInputPort("X_WE"))
-        builder.Connect(user_twist, evaluator.GetInputPort("V_WE_user"))
-        return evaluator.GetOutputPort("goal_evaluation")
-
+        gaze = add_gaze_pipeline(builder, scenario, station, X_WE, user_twist, person.goal,
+                                 true_goal, meshcat, video_path)
     # One evaluation of every goal per tick serves the belief and the assistance.
-    goal_evaluation = add_evaluator("goal_evaluator", REFERENCE_PARAMS)
-    estimator = builder.AddNamedSystem("belief", GoalBeliefEstimator(
-        len(station.goals), period, beta=belief_config.beta, cap=belief_config.cap,
-        floor=belief_config.floor, hazard_rate=belief_config.hazard_rate,
-        living_reward=belief_config.living_reward, dt_la=REFERENCE_PARAMS.dt_la,
-        evidence={"gaze": scenario.gaze.gaze_weight} if with_gaze else None,
+    goal_evaluation = add_goal_evaluator(builder, "goal_evaluator", controller_config, targets,
+                                         X_WE, user_twist)
+    belief = add_goal_belief(
+        builder, scenario.belief, len(station.goals), period, goal_evaluation,
         # Gaze alone: the joystick still drives the arm but tells the belief nothing.
-        joystick_weight=0.0 if condition == "gaze_only" else scenario.gaze.joystick_weight))
-    builder.Connect(goal_evaluation, estimator.GetInputPort("goal_evaluation"))
-    if gaze is not None:
-        builder.Connect(gaze.log_gaze_belief, estimator.GetInputPort("log_likelihood_gaze"))
-    belief = estimator.GetOutputPort("belief")
+        joystick_weight=0.0 if condition == "gaze_only" else scenario.gaze.joystick_weight,
+        log_gaze_belief=gaze.log_gaze_belief if gaze is not None else None,
+        gaze_weight=scenario.gaze.gaze_weight)
 
     assistance_share = None
     if condition == "teleop":
@@ -143,27 +112,19 @@ def build_diagram(scenario: Scenario, condition: str = "teleop",
         assist = builder.AddNamedSystem("no_assistance", ConstantVectorSource(np.zeros(6)))
         assist_twist = assist.get_output_port()
     else:
-        controller = builder.AddNamedSystem("assistance", AssistanceController(
-            targets, scaling, condition.policy, alpha=controller_config.alpha,
-            fix_magnitude=controller_config.fix_magnitude, true_goal=true_goal,
-            override=OverrideParams() if controller_config.override else None, period=period))
-        # The fix-magnitude variant's assistance has constants of its own.
-        assist_evaluation = (add_evaluator("assist_goal_evaluator", FIX_MAGNITUDE_PARAMS)
-                             if controller_config.fix_magnitude else goal_evaluation)
-        builder.Connect(X_WE, controller.GetInputPort("X_WE"))
-        builder.Connect(user_twist, controller.GetInputPort("V_WE_user"))
-        builder.Connect(belief, controller.GetInputPort("belief"))
-        builder.Connect(assist_evaluation, controller.GetInputPort("goal_evaluation"))
+        controller = add_assistance(builder, controller_config, condition.policy, targets,
+                                    scaling, period, true_goal, X_WE, user_twist, belief,
+                                    goal_evaluation)
         command = controller.GetOutputPort("V_WE_command")
         assist_twist = controller.GetOutputPort("V_WE_assist")
         assistance_share = controller.GetOutputPort("assistance_share")
-        if scenario.user.kind == UserKind.MESHCAT:  # still until the person's first input
+        if person.is_a_person:  # still until the person's first input
             gate = builder.AddNamedSystem("assistance_gate", AssistanceGate(period))
             builder.Connect(user_twist, gate.GetInputPort("V_WE_user"))
             builder.Connect(command, gate.GetInputPort("V_WE_command"))
             command = gate.GetOutputPort("V_WE_gated")
     builder.Connect(command, station.diagram.GetInputPort("V_WE_command"))
-    if meshcat is not None and scenario.user.kind == UserKind.MESHCAT:
+    if meshcat is not None and person.is_a_person:
         goal = station.goals[true_goal].geometry  # the person's: marked on the page
         mark_goal(meshcat, station.goals[true_goal].name,
                   goal.p_WG - [0.0, 0.0, goal.top_z - goal.p_WG[2]], goal.footprint_radius)
@@ -210,6 +171,7 @@ def build_diagram(scenario: Scenario, condition: str = "teleop",
     if meshcat is not None:
         visualizer = next(s for s in station.diagram.GetSystems()
                           if isinstance(s, MeshcatVisualizer))
-    return TrialDiagram(diagram, station, condition, true_goal, logs, visualizer, gaze, clock)
+    return TrialDiagram(diagram, station, condition, true_goal, logs, visualizer, gaze,
+                        person.clock)
 
 

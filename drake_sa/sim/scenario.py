@@ -19,6 +19,7 @@ from pydrake.common.yaml import yaml_load_typed
 from pydrake.multibody.parsing import ModelDirective
 from pydrake.multibody.plant import MultibodyPlantConfig
 
+from drake_sa.autonomy.config import BeliefConfig, ControllerConfig
 from drake_sa.autonomy.goal_policy import Aggregate
 from drake_sa.autonomy.grasps import GraspKind
 from drake_sa.common.modes import Mode
@@ -62,48 +63,6 @@ class LayoutConfig:
     #: The layout's own seed; None draws it from the scenario's ``seed``. A study sets it per
     #: scene, so one layout meets many users (whose noise follows the scenario's seed).
     seed: typing.Optional[int] = None
-
-
-@dataclasses.dataclass
-class ControllerConfig:
-    """The command pipeline from joystick to differential IK, and the assistance."""
-
-    #: Period of the joystick, the assistance and the differential IK [s] (the reference: 40 Hz).
-    control_period: float = 0.025
-    #: Joystick scaling: full deflection commands this speed per axis (the reference's).
-    max_linear_speed: float = 0.2
-    max_angular_speed: float = 0.4
-    #: None: the reference's u + Σ b·a. A number α: the blend (1 − α)·u + α·Σ b·a.
-    alpha: typing.Optional[float] = None
-    #: Rescale the command to the user's speed, with that variant's Huber constants (§2.5).
-    fix_magnitude: bool = False
-    #: The assistance yields to a sustained opposing push (within 0.8 s; the timing is
-    #: drake_sa.autonomy.assistance.OverrideParams). False: it never yields, as the reference.
-    override: bool = True
-    #: How a goal's targets combine: "min" (the reference) or "softmin" (log-sum-exp).
-    aggregate: str = "min"
-    #: The softmin's temperature, in cost units (1 is about 40 cm of hand travel).
-    softmin_temperature: float = 1.0
-
-
-@dataclasses.dataclass
-class BeliefConfig:
-    """The goal predictor (MaxEnt inverse optimal control; docs/model.md)."""
-
-    #: Rationality of the MaxEnt-IOC user model, per look-ahead of evidence. The reference has
-    #: β = 1 but applies a full 0.1 s look-ahead of evidence at every 40 Hz tick; our update is
-    #: scaled by Δt/Δt_la to be rate independent, so β = 0.1/0.025 = 4 gives the reference's
-    #: evidence per second.
-    beta: float = 4.0
-    #: The reference caps the top probability here...
-    cap: float = 0.99
-    #: ...and we keep every goal at least this likely (our choice), so a change of mind can
-    #: still be noticed.
-    floor: float = 1e-3
-    #: Rate [1/s] at which the belief relaxes toward uniform (0: none), a goal-switch hazard.
-    hazard_rate: float = 0.0
-    #: False: the "no living reward" variant, under which an idle user moves no probability.
-    living_reward: bool = True
 
 
 @dataclasses.dataclass
