@@ -1,7 +1,7 @@
 """The boundaries the package's layout promises: which way imports go, and where Drake enters.
 
 Domains in dependency order (a module imports only from its own domain and those before it):
-common → autonomy → trackers → humans → gaze → evaluation → viz → robot → sim → tools → study → cli.
+common → autonomy → humans → gaze → trackers → evaluation → viz → robot → sim → tools → study → cli.
 Before viz/, pydrake enters only in a domain's ``systems/`` package; nothing imports ``cli``.
 """
 
@@ -18,7 +18,7 @@ import pytest
 from tests.support import REPO, manual_text
 
 PACKAGE = REPO / "drake_sa"
-DOMAINS = ("common", "autonomy", "trackers", "humans", "gaze", "evaluation", "viz", "robot", "sim",
+DOMAINS = ("common", "autonomy", "humans", "gaze", "trackers", "evaluation", "viz", "robot", "sim",
            "tools", "study", "cli")
 #: Imported by everyone (the exceptions' root and the version).
 ROOT_MODULES = ("drake_sa", "drake_sa.errors")

@@ -27,14 +27,14 @@ from drake_sa.gaze.systems.fiducial_localizer import FiducialLocalizer
 from drake_sa.gaze.systems.fixation_likelihood import FixationGoalLikelihood
 from drake_sa.gaze.systems.gaze_camera import GazeCamera
 from drake_sa.gaze.systems.gripper_gaze_weight import GripperGazeWeight
-from drake_sa.gaze.systems.live_gaze import LiveGaze
-from drake_sa.gaze.systems.recorded_gaze import RecordedPupilGaze
 from drake_sa.humans.eye_params import params_with
 from drake_sa.humans.systems.simulated_eyes import SimulatedEyes
 from drake_sa.robot.protection_zone import table_top
 from drake_sa.sim.scenario import Scenario
 from drake_sa.sim.station import Station
 from drake_sa.trackers.pupil_network import PupilGazeClient
+from drake_sa.trackers.systems.live_gaze import LiveGaze
+from drake_sa.trackers.systems.recorded_gaze import RecordedPupilGaze
 from drake_sa.viz.systems.gaze_display import GazeDisplay
 from drake_sa.viz.systems.gaze_heatmap_recorder import GazeHeatmapRecorder
 

@@ -299,7 +299,7 @@ class PupilGazeClient:
 
     Time: samples carry Pupil's clock. :func:`pupil_to_sim_time` maps it to a simulation's
     clock with an offset fixed at the first sample received (what :class:`LiveGaze
-    <drake_sa.gaze.systems.live_gaze.LiveGaze>` does).
+    <drake_sa.trackers.systems.live_gaze.LiveGaze>` does).
 
     Use :meth:`close` (or ``with``) to release the sockets.
     """

@@ -16,8 +16,8 @@ from drake_sa.trackers.pupil_network import (
     encode_surface_gaze,
 )
 from drake_sa.trackers.pupil_standin import StandInPupilCapture
-from tests.gaze.test_live_gaze import receive, subscribe, synthetic_samples
 from tests.sim.test_scenario import edited, line_of, load_error
+from tests.trackers.test_live_gaze import receive, subscribe, synthetic_samples
 
 
 @pytest.mark.parametrize("yaml_text, key, expected", [

@@ -2,8 +2,8 @@
 
 A gaze source is a LeafSystem with a ``gaze_point`` output (4) = [u, v, confidence, t] in the
 world camera's OpenCV pixels: the simulated tracker (:class:`~drake_sa.gaze.systems.gaze_camera.
-GazeCamera`), a Pupil recording (:class:`~drake_sa.gaze.systems.recorded_gaze.RecordedPupilGaze`)
-or a live Pupil tracker (:class:`~drake_sa.gaze.systems.live_gaze.LiveGaze`). The consumers
+GazeCamera`), a Pupil recording (:class:`~drake_sa.trackers.systems.recorded_gaze.RecordedPupilGaze`)
+or a live Pupil tracker (:class:`~drake_sa.trackers.systems.live_gaze.LiveGaze`). The consumers
 (fixation likelihood, heat map, gripper weight) only need that port and the numbers here.
 """
 

@@ -15,7 +15,6 @@ from pydrake.systems.analysis import Simulator
 
 from drake_sa.errors import DataFileError
 from drake_sa.gaze.systems.gaze_source import NO_GAZE
-from drake_sa.gaze.systems.live_gaze import LiveGaze
 from drake_sa.trackers.pupil_network import (
     BadGazeMessage,
     GazeSample,
@@ -26,6 +25,7 @@ from drake_sa.trackers.pupil_network import (
     pupil_to_sim_time,
 )
 from drake_sa.trackers.pupil_standin import StandInPupilCapture
+from drake_sa.trackers.systems.live_gaze import LiveGaze
 from tests.support import SHARED_DATA
 
 EXPORT_SAMPLE = (SHARED_DATA

@@ -19,8 +19,8 @@ from pydrake.systems.framework import DiagramBuilder
 from drake_sa.gaze.systems.fiducial_localizer import FiducialLocalizer
 from drake_sa.gaze.systems.fixation_likelihood import FixationGoalLikelihood
 from drake_sa.gaze.systems.gaze_source import NO_GAZE
-from drake_sa.gaze.systems.recorded_gaze import RecordedPupilGaze
 from drake_sa.trackers.pupil import DataFileError
+from drake_sa.trackers.systems.recorded_gaze import RecordedPupilGaze
 
 W, H, FPS, NUM_FRAMES = 640, 480, 30.0, 40
 T0 = 8123.25  # the first frame's Pupil time

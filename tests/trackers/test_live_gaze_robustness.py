@@ -15,7 +15,6 @@ import msgpack
 import numpy as np
 import pytest
 
-from drake_sa.gaze.systems.live_gaze import LiveGaze
 from drake_sa.trackers.pupil_network import (
     CLOCK_RESYNC_SAMPLES,
     CLOCK_SILENCE_S,
@@ -29,7 +28,8 @@ from drake_sa.trackers.pupil_network import (
     encode_gaze,
 )
 from drake_sa.trackers.pupil_standin import StandInPupilCapture
-from tests.gaze.test_live_gaze import Sim, drain, receive, subscribe, wait_for
+from drake_sa.trackers.systems.live_gaze import LiveGaze
+from tests.trackers.test_live_gaze import Sim, drain, receive, subscribe, wait_for
 
 W, H = 640, 480
 BAD_TIMES = [1e18, 2.0**64 - 1, 1e308, -5.0]
