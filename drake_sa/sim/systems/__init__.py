@@ -1,3 +1,0 @@
-"""LeafSystems of the station and its displays: EndEffectorPose, TwistToPoseTarget, BeliefDisplay,
-GazeDisplay, GazeHeatmapRecorder.
-"""
