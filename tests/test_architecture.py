@@ -157,3 +157,9 @@ def test_the_readme_lists_every_module():
         if not re.search(rf"\b{re.escape(path.stem)}\b", inside):
             missing.append(module)
     assert missing == [], f"docs/inside.md ('What is inside') does not list {missing}"
+
+
+def test_the_slow_files_listed_first_exist():
+    from tests.conftest import SLOW_FILES_FIRST
+
+    assert [f for f in SLOW_FILES_FIRST if not (REPO / f).is_file()] == []

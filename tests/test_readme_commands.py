@@ -315,6 +315,8 @@ COMMANDS: dict[str, Run | Check] = {
     "drake-sa compare": Check("as scripts/compare"),
     "scripts/compare --out runs/compare-1225 --page docs/comparison.md": Check(
         "the comparison page's own command: 1,200 trials"),
+    "drake-sa compare --out runs/compare-1225 --page docs/comparison.md --no-progress": Check(
+        "the same, as docs/comparison.md names the command that wrote it"),
     # --- Results: each study takes minutes -------------------------------------------------
     "scripts/study --scenario diagrams/harmonic.yaml --conditions shared,shared_gaze --jobs 2 "
     "--no-progress --out runs/calib_harmonic": Check("80 trials, 5.2 min"),
