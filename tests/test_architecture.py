@@ -128,9 +128,21 @@ def test_the_pure_list_covers_the_math():
         assert module in PURE
 
 
-@pytest.mark.parametrize("module", PURE)
-def test_pure_modules_import_without_drake(module):
-    assert not _loads_pydrake(f"import {module}"), f"importing {module} loads pydrake"
+def test_pure_modules_import_without_drake():
+    # One interpreter imports them one after another (one each took 30 s of the suite): the
+    # first whose import brings pydrake in is the one that loads it, even if through another.
+    code = ("import importlib, sys\n"
+            f"for module in {PURE!r}:\n"
+            "    importlib.import_module(module)\n"
+            "    if 'pydrake' in sys.modules:\n"
+            "        print('LOADS', module)\n"
+            "        break\n"
+            "print('pydrake' in sys.modules)")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO,
+                         timeout=300)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.strip().splitlines()[-1] == "False", (
+        f"importing {run.stdout.split('LOADS ')[1].split()[0]} loads pydrake")
 
 
 @pytest.mark.parametrize("argv", [["--help"], ["replay", "--help"], ["study", "--help"],

@@ -3,12 +3,12 @@ command line or in a study sweep, ends in ONE line ``drake-sa: error: WHERE: WHA
 status 2, before any work: no traceback, no Drake assertion, no numpy error, no simulation.
 
 Each case is (description, CLI arguments or a YAML edit of diagrams/default.yaml, the expected
-part of the error line). The command-line cases run the real CLI in a subprocess; the scenario
-cases run ``drake_sa.cli.main`` in this process (the same code and error formatting, without
-paying Drake's import for each), after checking that the scenario does fail to load, so that a
-check that regressed cannot start a trial here. A few scenario cases also go through a
-subprocess. Each case must finish within NO_WORK_S: a trial of the default scenario takes
-longer than that, a failure in the loader about 1-2 s.
+part of the error line). The cases run ``drake_sa.cli.main`` in this process (the same code
+and error formatting, without paying Drake's import for each; a scenario case after checking
+that the scenario does fail to load, so that a check that regressed cannot start a trial here).
+A few of each kind also go through the real command in a subprocess. Each case must finish
+within NO_WORK_S: a trial of the default scenario takes longer than that, a failure in the
+loader about 1-2 s.
 """
 
 from __future__ import annotations
@@ -363,8 +363,33 @@ def places(tmp_path: Path) -> Path:
     return tmp_path
 
 
+#: The command-line cases that also go through a subprocess: one of each stage (argparse's
+#: type, its choice, an option check before Drake, an output folder, a scenario with a flag,
+#: a study's sweep value).
+CLI_SUBPROCESS = ("negative seed", "an unknown condition (argparse's choice)",
+                  "a real-time rate of 1e-9 (a trial of 30 years)", "simulate --out unwritable",
+                  "a duration shorter than the control period", "a NaN noise sweep")
+
+
 @pytest.mark.parametrize("case", CLI_CASES, ids=[c.description for c in CLI_CASES])
-def test_a_bad_command_line(case: Cli, places: Path):
+def test_a_bad_command_line(case: Cli, places: Path, capsys):
+    # In this process, as the scenario cases: the same parser, checks and error line, without
+    # paying Drake's import for each (CLI_SUBPROCESS's cases run the real command as well).
+    start = time.perf_counter()
+    try:
+        code = main(case.argv(places))
+    except SystemExit as e:  # argparse's errors
+        code = e.code
+    elapsed = time.perf_counter() - start
+    captured = capsys.readouterr()
+    line = assert_one_error_line(code, captured.err, captured.out, elapsed, places)
+    expected = case.expected.format(tmp=places, file=places / "a_file", dir=places / "a_dir")
+    assert expected in line, line
+
+
+@pytest.mark.parametrize("description", CLI_SUBPROCESS)
+def test_a_bad_command_line_through_the_real_command(description: str, places: Path):
+    case = next(c for c in CLI_CASES if c.description == description)
     result, elapsed = run_cli(case.argv(places))
     line = assert_one_error_line(result.returncode, result.stderr, result.stdout, elapsed,
                                  places)
