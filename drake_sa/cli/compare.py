@@ -16,7 +16,7 @@ from drake_sa.cli.outputs import (
     default_out_dir,
     nonempty_path,
 )
-from drake_sa.cli.study import JOBS, SCENES, USERS, check_resumable
+from drake_sa.cli.study import JOBS, SCENES, USERS
 from drake_sa.errors import OptionError
 
 
@@ -72,12 +72,12 @@ def run(args: argparse.Namespace) -> int:
     out = args.out or default_out_dir("compare")
     check_out_dir(out, "--out")
     if args.resume:
-        started = [out / layout for layout in args.layouts if (out / layout).is_dir()]
-        if not started:
+        # A layout not reached yet has its folder (its merged scenario) but no journal.
+        from drake_sa.study.run import JOURNAL
+
+        if not any((out / layout / JOURNAL).is_file() for layout in args.layouts):
             raise OptionError(f"--resume --out {out}: holds no layout's study (run without "
                               "--resume to start there)")
-        for folder in started:
-            check_resumable(folder)
     if args.page is not None:
         check_out_file(args.page, "--page")
     from drake_sa.study.comparison import run_comparison
@@ -87,8 +87,8 @@ def run(args: argparse.Namespace) -> int:
                else "drake-sa compare")
     try:
         summaries = run_comparison(out, args.layouts, args.users, args.scenes, args.seed,
-                              args.jobs, args.duration, args.resume, args.progress,
-                              command=command)
+                                   args.jobs, args.duration, args.resume, args.progress,
+                                   command=command)
     except ValueError as e:
         raise OptionError(str(e)) from None
     except KeyboardInterrupt:

@@ -64,9 +64,10 @@ def run_comparison(out: Path, layouts: tuple[str, ...] = LAYOUTS, users: int = 1
                    duration: float | None = None, resume: bool = False, progress: bool = True,
                    conditions: tuple[str, ...] = CONDITIONS, command: str = "") -> dict:
     """Runs one study per layout into ``out/<layout>/`` and writes ``out/comparison.md`` and
-    ``out/comparison.json``; returns the studies' summaries by layout. With ``resume`` a layout whose folder holds an
-    interrupted run goes on from it (:func:`~drake_sa.study.run.run_study`). Every layout's
-    scenario is checked before the first trial runs."""
+    ``out/comparison.json``; returns the studies' summaries by layout. With ``resume`` a layout
+    whose folder holds an interrupted run goes on from it (:func:`~drake_sa.study.run.run_study`;
+    its wall time on the page is then this run's part). Every layout's scenario is checked
+    before the first trial runs."""
     from drake_sa.study.plan import check_study
     from drake_sa.study.run import JOURNAL, run_study
 

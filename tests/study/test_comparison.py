@@ -126,3 +126,29 @@ def test_resume_needs_a_folder_that_holds_a_layouts_study(tmp_path, capsys):
     assert "--resume needs the --out folder" in capsys.readouterr().err
     assert main(["compare", "--resume", "--out", str(tmp_path)]) == 2
     assert "holds no layout's study" in capsys.readouterr().err
+    # Layouts not reached yet have their merged scenario only: still nothing to resume.
+    for layout in ("default", "dense"):
+        (tmp_path / layout).mkdir()
+        (tmp_path / layout / f"{layout}+user-of-harmonic.yaml").write_text("duration: 5.0\n")
+    assert main(["compare", "--resume", "--out", str(tmp_path)]) == 2
+    assert "holds no layout's study" in capsys.readouterr().err
+
+
+def test_resume_goes_on_when_one_layout_has_begun(tmp_path, monkeypatch, capsys):
+    # Interrupted in harmonic: default and dense hold only their merged scenarios.
+    (tmp_path / "harmonic").mkdir()
+    (tmp_path / "harmonic" / "trials.jsonl").write_text("")
+    for layout in ("default", "dense"):
+        (tmp_path / layout).mkdir()
+        (tmp_path / layout / f"{layout}+user-of-harmonic.yaml").write_text("duration: 5.0\n")
+    calls = []
+
+    def fake(out, layouts, *args, **kwargs):
+        calls.append((out, layouts, args[-2]))  # ..., resume, progress
+        (out / "comparison.md").write_text("# the page\n")
+        return {}
+
+    monkeypatch.setattr("drake_sa.study.comparison.run_comparison", fake)
+    assert main(["compare", "--resume", "--out", str(tmp_path), "--no-progress"]) == 0
+    assert calls == [(tmp_path, ("harmonic", "default", "dense"), True)]
+    assert "# the page" in capsys.readouterr().out
