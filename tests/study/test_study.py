@@ -169,8 +169,9 @@ def test_condition_summary_by_hand():
 #: Long enough for most of these trials to succeed (about 5 s each), so the summary has
 #: completion times to pair; the other tests need a trial's rows, not its outcome.
 SMALL = dict(users=2, scenes=1, duration=8.0)
-#: A trial cut short: every row and curve is written all the same.
-SHORT = 3.0
+#: A trial cut short (40 control ticks): every row and curve is written all the same, and the
+#: tests of the journal, the pool and the interruptions need no more.
+SHORT = 1.0
 
 
 @pytest.fixture(scope="module")
