@@ -1,1 +1,3 @@
-"""Tools around the simulation, not part of a trial: the speed bench and the hour-long soak."""
+"""Tools around the simulation, not part of a trial: the speed bench, the hour-long soak and the
+generated scenario reference.
+"""
