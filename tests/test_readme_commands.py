@@ -310,7 +310,7 @@ COMMANDS: dict[str, Run | Check] = {
         "names the subcommand; its help equals drake-sa study's, and the options table is "
         "checked against it", names_only=True),
     "drake-sa study [options]": Check("as scripts/study [options]", names_only=True),
-    "scripts/compare": Check("1,200 trials, about 2 hours"),
+    "scripts/compare": Check("1,200 trials, about 70 minutes"),
     "scripts/compare [options]": Check("the options are the table's", names_only=True),
     "drake-sa compare": Check("as scripts/compare"),
     "scripts/compare --out runs/compare-1225 --page docs/comparison.md": Check(

@@ -40,7 +40,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         description=f"Run a study on each layout ({', '.join(LAYOUTS)}) with HARMONIC's "
         f"calibrated user, under {', '.join(CONDITIONS)}, with the all-axes and the modal "
         "joystick, and write one results page (comparison.md) from the three summaries. "
-        "At the defaults that is 1,200 trials: about 2 hours on 2 cores.")
+        "At the defaults that is 1,200 trials: about 70 minutes on 2 cores.")
     p.add_argument("--layouts", type=_layouts, default=",".join(LAYOUTS),
                    help="comma-separated layouts (default: %(default)s)")
     p.add_argument("--users", type=USERS, default=10,
