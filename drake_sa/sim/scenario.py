@@ -30,9 +30,9 @@ from drake_sa.gaze.fiducials import Localization
 from drake_sa.gaze.filters import FilterKind
 from drake_sa.gaze.systems.world_camera import Renderer, renderer_problem
 from drake_sa.humans.eye_params import GazeUserParams
-from drake_sa.humans.user_config import UserConfig
+from drake_sa.humans.user_config import UserConfig, UserKind
 from drake_sa.robot.config import RobotConfig
-from drake_sa.sim.conditions import GazeSourceKind, UserKind
+from drake_sa.sim.conditions import GazeSourceKind
 
 _log = logging.getLogger(__name__)
 

@@ -152,7 +152,7 @@ def scenario_with_user_of(scenario: Path, user_from: Path, out: Path) -> Path:
     """Writes ``out``: ``scenario`` with the ``user:`` block of ``user_from``; returns ``out``."""
     block = user_block(user_from.read_text())
     header = (f"# {scenario} with the user: block of {user_from} (written by drake-sa "
-              "calibrate)\n")
+              "for --user-from, calibrate and compare)\n")
     out.write_text(header + with_user_block(scenario.read_text(), block))
     return out
 
