@@ -58,6 +58,13 @@ class GazeUserParams:
     #: HARMONIC: 10% of trials had no fixation on the goal at all.
     no_goal_fixation_trial_rate: float = 0.10
 
+    #: Ours: while the user chooses its goal (before the glance that ends the choice; only for
+    #: a user with a decision time), this share of the free fixations lands on the objects,
+    #: evenly among them, the goal one of them; the rest on the gripper, the table and the arm
+    #: in the ratio of their shares. People choosing between items in view look mostly at the
+    #: items (Krajbich et al. 2010); here the resting arm and the table are in view too.
+    choice_object_share: float = 0.8
+
     # --- fixations and saccades ---
     #: Mean fixation duration [s]. Natural-task fixations are typically 200–400 ms (Land &
     #: Hayhoe 2001; Rayner 1998 reports means of ~225 ms reading, ~275 ms search, ~330 ms scene
@@ -153,7 +160,8 @@ class GazeUserParams:
                 self.blink_rate_per_min > 0
                 and not 60.0 / self.blink_rate_per_min > self.blink_mean_s()):
             raise ValueError("GazeUserParams: blinks would overlap (rate × duration ≥ 1)")
-        for name in ("low_confidence_share", "low_confidence_threshold", "good_confidence_min"):
+        for name in ("low_confidence_share", "low_confidence_threshold", "good_confidence_min",
+                     "choice_object_share"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"GazeUserParams: {name} must be in [0, 1]")
         if self.good_confidence_min < self.low_confidence_threshold:
@@ -307,4 +315,29 @@ def fixation_probabilities(params: GazeUserParams, num_objects: int, no_goal_tri
                          "not in [0, 1)")
     probs = (1.0 - p_goal) * rest
     probs[GazeLabel.GOAL] = p_goal
+    return probs
+
+
+def choice_fixation_probabilities(params: GazeUserParams, num_objects: int,
+                                  no_goal_trial: bool) -> np.ndarray:
+    """Probabilities (5,) that a free fixation picks each of :data:`TARGETS` while the user
+    chooses its goal: ``choice_object_share`` c on the objects, evenly (the goal c/G, the others
+    c·(G − 1)/G; in a no-goal trial all of c on the others), the rest 1 − c on the gripper, the
+    table and the arm in the ratio of their shares. Without an object to land on (a single
+    object in a no-goal trial) c goes to the rest too."""
+    rest = params.shares().copy()
+    rest[[GazeLabel.GOAL, GazeLabel.OTHER_OBJECT]] = 0.0
+    if rest.sum() <= 0.0:
+        rest[GazeLabel.END_EFFECTOR] = 1.0
+    rest /= rest.sum()
+    c = params.choice_object_share
+    others = num_objects - 1
+    if no_goal_trial and others == 0:
+        return rest
+    probs = (1.0 - c) * rest
+    if no_goal_trial:
+        probs[GazeLabel.OTHER_OBJECT] = c
+    else:
+        probs[GazeLabel.GOAL] = c / num_objects
+        probs[GazeLabel.OTHER_OBJECT] = c * others / num_objects
     return probs

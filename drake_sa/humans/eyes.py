@@ -20,6 +20,23 @@ the arm} with fixed probabilities, and lasts a gamma-distributed time. Two kinds
   as good as the caller's, e.g. a hand that slows down near the goal or pauses to switch modes
   arrives later than it says, and the eyes are on the goal longer.
 
+Choosing the goal
+-----------------
+A user with a decision time (:class:`~drake_sa.humans.user_config.UserConfig`'s
+``decision_time``) looks the objects over before its first input, as people choosing among
+items in view do: from the trial's start until the initial glance, each free fixation lands on
+the objects with probability ``choice_object_share``, evenly among them, the goal as one of them
+(:func:`~drake_sa.humans.eye_params.choice_fixation_probabilities`), and the glance that ends the
+choice is the first sign of which one it is: people look at the item they then choose in the
+last moments before they report it (the gaze cascade, Shimojo et al. 2003; the last-fixation
+bias, Krajbich et al. 2010). Accumulator models of choice produce that late bias even when
+attention during the choice is random (Mullett & Stewart 2016), so the scan itself carries no
+preference here. A fixation is
+one of the choice when the planned first input is known and the glance is still to land after
+its saccade (:func:`choosing`); the choice's fixations count toward the trial's goal share like
+any others, each as its goal probability. Without a planned first input (a user that pushes at
+once, or a person) there is no choice phase.
+
 A "no goal fixation" trial (probability ``no_goal_fixation_trial_rate``) never fixates the goal:
 its goal share is spread over the other targets in proportion to their shares, and neither the
 glance nor the lead happens. If the user's goal changes (``GazeContext.goal``), a forced fixation
@@ -115,6 +132,7 @@ from drake_sa.humans.eye_params import (
     Forced,
     GazeLabel,
     GazeUserParams,
+    choice_fixation_probabilities,
     expected_free_fixations,
     fixation_cycle,
     fixation_probabilities,
@@ -129,16 +147,16 @@ def _object_kind(index: int, goal: int) -> int:
 
 
 def _draw_fixation(seed: int, k: int, params: GazeUserParams, num_objects: int, goal: int,
-                   no_goal_trial: bool, goal_probability: float) -> dict:
-    """Fixation k's target, saccade and fixation durations (stream ``gaze/fixation/<k>``)."""
+                   probabilities: np.ndarray) -> dict:
+    """Fixation k's target (by ``probabilities`` over :data:`TARGETS`), saccade and fixation
+    durations (stream ``gaze/fixation/<k>``)."""
     rng = random_stream(seed, f"gaze/fixation/{k}")
     u = rng.random(5)  # target, object, table x, table y, arm point: always five
     saccade = params.saccade_min_s + (params.saccade_max_s - params.saccade_min_s) * rng.random()
     duration = rng.gamma(params.fixation_shape, params.fixation_mean_s / params.fixation_shape)
     offset = tuple(float(x) for x in rng.standard_normal(3))
 
-    cumulative = np.cumsum(fixation_probabilities(params, num_objects, no_goal_trial,
-                                                  goal_probability))
+    cumulative = np.cumsum(probabilities)
     kind = int(TARGETS[min(int(np.searchsorted(cumulative, u[0], side="right")), 4)])
     index = -1
     if kind == GazeLabel.GOAL:
@@ -189,6 +207,33 @@ def goal_probability_now(params: GazeUserParams, fixations: int, goal_fixations:
                                  forced)
 
 
+def choosing(params: GazeUserParams, first_input_time: float | None, start: float) -> bool:
+    """Whether a fixation starting at ``start`` is one of the user's choice (module docstring,
+    "Choosing the goal"): the first input is known and the glance that ends the choice, which
+    lands by ``first_input_time − initial_glance_s``, is still to come after this saccade."""
+    return (first_input_time is not None
+            and start + params.saccade_max_s < first_input_time - params.initial_glance_s)
+
+
+def _free_probabilities(state: GazeState, params: GazeUserParams, start: float,
+                        info: GazeContext | None, seen_at: float, dt: float) -> np.ndarray:
+    """The probabilities over :data:`TARGETS` of a free fixation starting at ``start``: those
+    of the choice while the user chooses, else those whose goal probability is
+    :func:`goal_probability_now` of what the eyes saw at ``seen_at`` (``info``; None: nothing
+    yet)."""
+    first_input = None if info is None else info.first_input_time
+    if choosing(params, first_input, start):
+        return choice_fixation_probabilities(params, state.num_objects, state.no_goal_trial)
+    p_goal = 0.0
+    if not state.no_goal_trial:
+        tta = (math.inf if info is None else 0.0 if info.arrived
+               else info.time_to_arrival - (start - seen_at))
+        p_goal = goal_probability_now(params, state.fixations_seen,
+                                      state.expected_goal_fixations,
+                                      _time_to_glance(state, params, start, info, dt), tta, dt)
+    return fixation_probabilities(params, state.num_objects, state.no_goal_trial, p_goal)
+
+
 def _time_to_glance(state: GazeState, params: GazeUserParams, start: float,
                     info: GazeContext | None, dt: float) -> float | None:
     """From ``start``, how long until the glance's trigger fires (on average half a step
@@ -209,15 +254,10 @@ def _start_fixation(state: GazeState, seed: int, params: GazeUserParams, start: 
     for ``duration`` after they land, free ones on the goal with :func:`goal_probability_now`
     of what the eyes saw at ``seen_at`` (``info``; None: nothing yet)."""
     k = state.fixation_index + 1
-    p_goal = 0.0
-    if forced == Forced.FREE and not state.no_goal_trial:
-        tta = (math.inf if info is None else 0.0 if info.arrived
-               else info.time_to_arrival - (start - seen_at))
-        p_goal = goal_probability_now(params, state.fixations_seen,
-                                      state.expected_goal_fixations,
-                                      _time_to_glance(state, params, start, info, dt), tta, dt)
-    draw = _draw_fixation(seed, k, params, state.num_objects, state.goal, state.no_goal_trial,
-                          p_goal)
+    probabilities = (_free_probabilities(state, params, start, info, seen_at, dt)
+                     if forced == Forced.FREE else np.eye(len(TARGETS))[GazeLabel.GOAL])
+    p_goal = float(probabilities[GazeLabel.GOAL])
+    draw = _draw_fixation(seed, k, params, state.num_objects, state.goal, probabilities)
     if forced != Forced.FREE:
         draw.update(kind=int(GazeLabel.GOAL), index=state.goal, duration=duration)
     saccade_end = start + draw["saccade"]
@@ -264,12 +304,13 @@ def _blink(seed: int, j: int, params: GazeUserParams, after: float) -> tuple[flo
 
 
 def initial_gaze_state(seed: int, params: GazeUserParams, num_objects: int, goal: int,
-                       t0: float = 0.0) -> GazeState:
+                       t0: float = 0.0, first_input_time: float | None = None) -> GazeState:
     """The eyes at the start of a trial: fixation 0 in progress (free, no saccade), blink 0
     scheduled, and the trial's no-goal flag and tracker offset drawn from ``gaze/trial``.
 
     ``seed`` is the scenario seed (an int, not a generator: every event draws from its own
-    stream of it, see the module docstring).
+    stream of it, see the module docstring). ``first_input_time``: the user's planned first
+    input, if known: a user that chooses its goal first starts with a fixation of its choice.
     """
     if not 0 <= goal < num_objects:
         raise ValueError(f"initial_gaze_state: goal {goal} is not one of {num_objects} objects")
@@ -277,9 +318,14 @@ def initial_gaze_state(seed: int, params: GazeUserParams, num_objects: int, goal
     no_goal_trial = bool(rng.random() < params.no_goal_fixation_trial_rate)
     bias = rng.standard_normal(2) * math.radians(params.tracker_bias_deg) / math.sqrt(2.0)
     glance_done = params.initial_glance_s <= 0 or no_goal_trial
-    p_goal = 0.0 if no_goal_trial else goal_probability_now(
-        params, 0, 0.0, None if glance_done else 0.0, math.inf, 0.0)
-    draw = _draw_fixation(seed, 0, params, num_objects, goal, no_goal_trial, p_goal)
+    if choosing(params, first_input_time, t0):
+        probabilities = choice_fixation_probabilities(params, num_objects, no_goal_trial)
+    else:
+        p_goal = 0.0 if no_goal_trial else goal_probability_now(
+            params, 0, 0.0, None if glance_done else 0.0, math.inf, 0.0)
+        probabilities = fixation_probabilities(params, num_objects, no_goal_trial, p_goal)
+    p_goal = float(probabilities[GazeLabel.GOAL])
+    draw = _draw_fixation(seed, 0, params, num_objects, goal, probabilities)
     blink_start, blink_end = _blink(seed, 0, params, t0)
     return _count_frame(GazeState(
         t=t0, goal=goal, num_objects=num_objects, no_goal_trial=no_goal_trial,

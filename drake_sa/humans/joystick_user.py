@@ -63,10 +63,20 @@ before correcting. Two optional terms model this, both off with their defaults:
   z stays in the x-y mode's plane and leaves the z-yaw mode's push alone. (A 3-D rotation with
   errors of this size would tip a push in x-y mode nearly vertical at times, and what is left
   of it in the mode's plane would swing about from tick to tick.)
-* **Clearing the hand** (``clear_time`` > 0): for the first ``clear_time`` seconds the user lifts
-  the hand straight up (+z) at their speed, before heading for the goal, as people raise a
-  gripper clear of the table and the objects before aiming. A lift says little about which
-  object on the table is the goal.
+* **Clearing the hand** (``clear_time`` > 0): for the first ``clear_time`` seconds of its input
+  the user lifts the hand straight up (+z) at their speed, before heading for the goal, as
+  people raise a gripper clear of the table and the objects before aiming. A lift says little
+  about which object on the table is the goal.
+
+Choosing the goal
+-----------------
+A person who picks one of several objects looks them over before the hand moves (HARMONIC's
+participants chose their morsel each trial). With ``decision_time`` > 0 the user gives no
+input for that long from the trial's start (:func:`choosing`); its eyes look over the objects
+meanwhile (:mod:`drake_sa.humans.eyes`, "Choosing the goal"). Its own clock starts when the
+choice ends: the times of its decisions (pauses, mode switches, the clearing move) are counted
+from then (:func:`user_time`), and its random streams are drawn from from its first decision
+on, so the same seed pushes the same way, only later.
 
 A stopped hand
 --------------
@@ -427,8 +437,25 @@ def turn_translation(deflection: np.ndarray, rotvec: np.ndarray) -> np.ndarray:
 
 
 def clearing(t: float, clear_time: float) -> bool:
-    """Whether the user is still making its first move (lifting the hand clear) at time t."""
+    """Whether the user is still making its first move (lifting the hand clear) at time t of
+    its own clock (:func:`user_time`)."""
     return t < clear_time
+
+
+#: A decision this close to the end of the choice [s] is already the first push: decisions come
+#: at multiples of the control period, whose floating-point sums miss the exact instant.
+_CHOICE_SLACK = 1e-9
+
+
+def choosing(t: float, decision_time: float) -> bool:
+    """Whether the user is still choosing its goal at trial time t (module docstring,
+    "Choosing the goal"): no input yet."""
+    return t < decision_time - _CHOICE_SLACK
+
+
+def user_time(t: float, decision_time: float) -> float:
+    """The user's own clock at trial time t: the time since its choice ended."""
+    return t - decision_time
 
 
 def _check_stall(state: UserStepState, p: np.ndarray, R: np.ndarray, p_T: np.ndarray,

@@ -29,9 +29,10 @@ USER_KINDS = UserKind.names()
 class UserConfig:
     """The person at the joystick.
 
-    ``scripted`` uses only ``goal``, the gains and the change of mind; the other fields describe
-    the ``noisy`` user (see :mod:`drake_sa.humans.joystick_user`). Where a default is our choice
-    rather than a published number, its comment says so. Their ranges are in
+    ``scripted`` uses only ``goal``, the gains, the change of mind and the decision time; the
+    other fields describe the ``noisy`` user (see :mod:`drake_sa.humans.joystick_user`). Where a
+    default is our choice rather than a published number, its comment says so. Their ranges are
+    in
     :data:`drake_sa.sim.scenario.RANGES`.
     """
 
@@ -83,9 +84,14 @@ class UserConfig:
     #: (to HARMONIC's joystick-only belief stabilisation, not a published per-person figure).
     heading_sigma: float = 0.0
     heading_tau: float = 1.0
-    #: For this long [s] from the start the user lifts the hand straight up at ``speed`` before
-    #: heading for the goal (clearing the table and the objects). 0 = off (the default).
+    #: For this long [s] from the first input the user lifts the hand straight up at ``speed``
+    #: before heading for the goal (clearing the table and the objects). 0 = off (the default).
     clear_time: float = 0.0
+    #: For this long [s] from the trial's start the user chooses its goal among the objects,
+    #: looking at them, before its first input (drake_sa.humans.joystick_user, "Choosing the
+    #: goal"); its own clock (pauses, mode switches, clearing) starts then. 0 = it pushes from
+    #: the start (the default). Calibrated values: diagrams/harmonic.yaml.
+    decision_time: float = 0.0
 
     @property
     def has_heading_error(self) -> bool:

@@ -29,6 +29,7 @@ from drake_sa.gaze.systems.gaze_camera import GazeCamera
 from drake_sa.gaze.systems.gripper_gaze_weight import GripperGazeWeight
 from drake_sa.humans.eye_params import params_with
 from drake_sa.humans.systems.simulated_eyes import SimulatedEyes
+from drake_sa.humans.user_config import UserKind
 from drake_sa.robot.protection_zone import table_top
 from drake_sa.sim.scenario import Scenario
 from drake_sa.sim.station import Station
@@ -78,6 +79,16 @@ class _GazeSource:
     live: LiveGaze | None = None
 
 
+def planned_first_input(scenario: Scenario) -> float | None:
+    """When a simulated user that first chooses its goal gives its first input [s]: its
+    decision time and the joystick's one period to pass it on; None for a user that pushes at
+    once (its first input is then observed) and for a person."""
+    user = scenario.user
+    if user.kind == UserKind.MESHCAT or user.decision_time <= 0.0:
+        return None
+    return user.decision_time + scenario.controller.control_period
+
+
 def _simulated_source(builder: DiagramBuilder, scenario: Scenario, station: Station,
                       X_WE: OutputPort, user_twist: OutputPort, user_goal: OutputPort | None,
                       true_goal: int, p_WO: np.ndarray) -> _GazeSource:
@@ -88,7 +99,7 @@ def _simulated_source(builder: DiagramBuilder, scenario: Scenario, station: Stat
     arm = [int(plant.GetBodyByName(link, station.robot).index()) for link in ARM_FIXATION_LINKS]
     eyes = builder.AddNamedSystem("eyes", SimulatedEyes(
         params_with(dict(gaze.user)), true_goal, p_WO, center, half, scenario.seed, period,
-        robot_bodies=arm,
+        robot_bodies=arm, planned_first_input_time=planned_first_input(scenario),
         # The grasp lead is timed against the arrival the trial ends at: a grasp pose of the
         # goal, within the success distance and angle.
         grasp_targets=[(g.p_WT, g.R_WT) for g in station.goals],

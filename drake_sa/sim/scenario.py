@@ -236,6 +236,9 @@ RANGES: typing.Dict[str, Range] = {
     # The first move lifts the hand at the user's speed (0.2 m/s at full deflection): 5 s would
     # lift it a metre, beyond the JACO's reach.
     "user.clear_time": Range(0.0, 5.0, "s", "at 0.2 m/s, 5 s lifts the hand a metre"),
+    # Simple choices among a few objects in view take a second or a few; 10 s is a long
+    # hesitation, and every second of it is taken from the trial's time limit.
+    "user.decision_time": Range(0.0, 10.0, "s", "simple choices take a second or a few"),
     # 10 Hz to 1 kHz: the reference runs at 40 Hz; each tick is a differential-IK QP and a
     # policy step, so 1e-7 s never finished.
     "controller.control_period": Range(1e-3, 0.1, "s", "10 Hz to 1 kHz; the reference's 40 Hz "

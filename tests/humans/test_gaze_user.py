@@ -25,6 +25,7 @@ from drake_sa.humans.eye_params import (
     Forced,
     GazeLabel,
     GazeUserParams,
+    choice_fixation_probabilities,
     expected_free_fixations,
     fixation_cycle,
     fixation_probabilities,
@@ -38,7 +39,12 @@ from drake_sa.humans.eye_state import (
     hand_speeds,
     time_to_arrival,
 )
-from drake_sa.humans.eyes import goal_probability_now, initial_gaze_state, step_gaze
+from drake_sa.humans.eyes import (
+    choosing,
+    goal_probability_now,
+    initial_gaze_state,
+    step_gaze,
+)
 from drake_sa.humans.head_motion import base_head_pose, head_motion, head_pose, look_at
 from drake_sa.humans.tracker_noise import (
     GazeTargets,
@@ -73,7 +79,7 @@ def run_trial(seed: int, params: GazeUserParams = P, dt: float = DT, duration: f
     goal = seed % len(OBJECTS_W)
     t_in = (0.6 + 0.9 * ((seed * 0.6180339887) % 1.0)) if first_input is None else first_input
     goal_W = OBJECTS_W[goal] + np.array([0.0, 0.0, 0.05])
-    state = initial_gaze_state(seed, params, len(OBJECTS_W), goal)
+    state = initial_gaze_state(seed, params, len(OBJECTS_W), goal, first_input_time=t_in)
     steps = int(round(duration / dt))
     rec = dict(t=[], kind=[], label=[], conf=[], err=[], noise_err=[], forced=[], index=[],
                seen=[])
@@ -360,28 +366,44 @@ def test_hand_speeds_by_hand():
 # Fixations
 # --------------------------------------------------------------------------------------------
 
+def _pooled_share(counts: np.ndarray, kind: int) -> tuple[float, float]:
+    """The share of ``kind`` among the fixations counted per trial (trials × kinds), pooled
+    over trials, and its standard error: that of a ratio of per-trial sums (delta method, trials
+    independent), which includes the clustering from no-goal trials."""
+    totals = counts.sum(axis=1)
+    share = counts[:, kind].sum() / totals.sum()
+    residual = counts[:, kind] - share * totals
+    return float(share), math.sqrt(np.sum(residual ** 2)) / totals.sum()
+
+
 def test_share_of_fixations_on_each_target(fixation_run):
     """Counted over fixations as the trial's counter counts them (label runs, blinks bridged),
-    pooled over trials.
+    pooled over trials: the goal's over all of them (the user's choice before its first input
+    included), each other target's among the fixations off the goal after the choice, where
+    they are drawn in the ratio of their shares.
 
-    The standard error is that of a ratio of per-trial sums (delta method, trials independent),
-    which includes the clustering from no-goal trials (≈ 0.004 for the goal; the binomial SE of
-    n ≈ 11,300 independent fixations would be ≈ 0.0034). The extra 0.005 allows for the
-    approximations of :func:`free_goal_probability` (renewal count, the forced fixations' floor
-    in trials with few fixations) and for the consecutive fixations on one kind of target that
-    the counter runs together (the other targets' shares are of the fixations drawn, ~1–2% more
-    than the counter sees).
+    The goal's SE is ≈ 0.004 (the binomial SE of n ≈ 11,300 independent fixations would be
+    ≈ 0.0034). The extra 0.005 allows for the approximations of :func:`free_goal_probability`
+    (renewal count, the forced fixations' floor in trials with few fixations) and for the
+    consecutive fixations on one kind of target that the counter runs together (the other
+    targets' shares are of the fixations drawn, ~1–2% more than the counter sees).
     """
     counts = np.zeros((NUM_TRIALS, 5))
+    after_choice = np.zeros((NUM_TRIALS, 5))
     for i, (rec, _, _) in enumerate(fixation_run):
         np.add.at(counts[i], label_runs(rec["label"]), 1)
-    totals = counts.sum(axis=1)
-    shares = counts.sum(axis=0) / totals.sum()
-    for kind, expected in zip(GazeLabel.__members__.values(), P.shares()):
-        residual = counts[:, kind] - shares[kind] * totals
-        se = math.sqrt(np.sum(residual ** 2)) / totals.sum()
-        print(f"{kind.name}: {shares[kind]:.4f} (param {expected}, SE {se:.4f})")
-        assert abs(shares[kind] - expected) < 3.5 * se + 0.005, kind.name
+        chosen = rec["t"] >= rec["t_in"] - P.initial_glance_s
+        np.add.at(after_choice[i], label_runs(rec["label"][chosen]), 1)
+    share, se = _pooled_share(counts, GazeLabel.GOAL)
+    print(f"GOAL: {share:.4f} (param {P.goal_fixation_share}, SE {se:.4f})")
+    assert abs(share - P.goal_fixation_share) < 3.5 * se + 0.005
+    after_choice[:, GazeLabel.GOAL] = 0.0
+    for kind in TARGETS[1:]:
+        expected = P.shares()[kind] / (1.0 - P.goal_fixation_share)
+        share, se = _pooled_share(after_choice, kind)
+        print(f"{kind.name}: {share:.4f} of the fixations off the goal after the choice "
+              f"(param {expected:.4f}, SE {se:.4f})")
+        assert abs(share - expected) < 3.5 * se + 0.005, kind.name
     # Every fixation index in a trial was seen (none shorter than a step went unrecorded).
     assert all(len(f) == max(f) + 1 for _, f, _ in fixation_run)
 
@@ -500,6 +522,46 @@ def test_initial_glance_precedes_the_first_input(fixation_run):
         # The last frame before the input sees the eyes on the goal.
         last = np.flatnonzero(rec["t"] < t_in - DT - P.saccade_max_s)[-1]
         assert rec["kind"][last] == GazeLabel.GOAL
+
+
+def test_choice_fixation_probabilities_by_hand():
+    # c = 0.8 on 3 objects: the goal 0.8/3, the two others 1.6/3; the rest 0.2 over the
+    # gripper, the table and the arm as 0.55 : 0.07 : 0.10 (of 0.72).
+    rest = 0.2 * np.array([0.0, 0.55, 0.0, 0.07, 0.10]) / 0.72
+    np.testing.assert_allclose(choice_fixation_probabilities(P, 3, False),
+                               rest + np.array([0.8 / 3, 0.0, 1.6 / 3, 0.0, 0.0]))
+    # A no-goal trial looks only at the others; with no other object, at the rest.
+    np.testing.assert_allclose(choice_fixation_probabilities(P, 3, True),
+                               rest + np.array([0.0, 0.0, 0.8, 0.0, 0.0]))
+    np.testing.assert_allclose(choice_fixation_probabilities(P, 1, True), rest / 0.2)
+    np.testing.assert_allclose(choice_fixation_probabilities(P, 1, False),
+                               rest + np.array([0.8, 0.0, 0.0, 0.0, 0.0]))
+    # A fixation is the choice's while the glance (0.5 s before the input) lands after it.
+    assert choosing(P, 1.0, 0.0) and choosing(P, 1.0, 0.449)
+    assert not choosing(P, 1.0, 0.451) and not choosing(P, None, 0.0)
+
+
+def test_while_choosing_the_eyes_look_the_objects_over_evenly(fixation_run):
+    """The free fixations that start while the user chooses (its first input at 0.6–1.5 s, so
+    up to 1 s of choice) land on the objects with the choice's share, evenly among the three,
+    the goal one of them; pooled over the trials, each within 3.5 binomial SEs."""
+    kinds = []
+    for rec, fixations, _ in fixation_run:
+        # Each fixation as first seen: one on the goal may become the glance later.
+        _, first = np.unique(rec["index"], return_index=True)
+        kinds += [rec["kind"][i] for i in first
+                  if rec["forced"][i] == Forced.FREE
+                  and choosing(P, rec["t_in"], fixations[rec["index"][i]][3])]
+    kinds = np.array(kinds)
+    on_objects = np.isin(kinds, [GazeLabel.GOAL, GazeLabel.OTHER_OBJECT])
+    n = len(kinds)
+    assert n > 500
+    assert abs(on_objects.mean() - P.choice_object_share) < 3.5 * math.sqrt(0.16 / n)
+    goal_share = np.mean(kinds[on_objects] == GazeLabel.GOAL)
+    m = on_objects.sum()
+    # No-goal trials (a tenth) put all of theirs on the others: 0.9/3 of the objects' looks.
+    expected = (1.0 - P.no_goal_fixation_trial_rate) / 3.0
+    assert abs(goal_share - expected) < 3.5 * math.sqrt(expected * (1 - expected) / m)
 
 
 def test_glance_at_once_when_the_input_time_is_unknown():

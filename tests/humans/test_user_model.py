@@ -462,6 +462,26 @@ def test_same_seed_same_numbers_and_independent_contexts():
     assert len(np.unique(moving, axis=0)) == len(moving) > 20
 
 
+def test_a_user_that_chooses_first_pushes_as_the_same_user_only_later():
+    """With a decision time D the user gives no input until D, and then the deflections of the
+    user without one, D later: the same draws (its streams start at its first decision) and
+    the same timers (its clock starts at D). Pauses (rate 2/s) and a modal joystick's switches
+    make the timers matter. D = 1.5 s is 60 control periods."""
+    config = UserConfig(kind="noisy", modal=True, pause_rate=2.0)
+    times = np.arange(1, 81) * PERIOD + 0.01
+    at_once = outputs_over(user_system(config, seed=5), X_START, times)
+    later = outputs_over(user_system(dataclasses.replace(config, decision_time=1.5), seed=5),
+                         X_START, np.concatenate([times[:20], times + 1.5]))
+    np.testing.assert_array_equal(later[:20, :6], np.zeros((20, 6)))  # choosing: no input
+    np.testing.assert_array_equal(later[20:], at_once)
+    assert np.any(at_once[:, :6] != 0.0)
+    # The scripted user waits too, then pushes as ever.
+    scripted = ideal_user(kind="scripted", decision_time=0.5)
+    out = outputs_over(user_system(scripted), X_START, np.array([0.49, 0.51]))
+    np.testing.assert_array_equal(out[0, :6], np.zeros(6))
+    np.testing.assert_allclose(out[1, :6], scripted_toward(X_START, 0), atol=1e-12)
+
+
 def test_change_of_mind_switches_the_goal_output_at_its_time():
     config = ideal_user(change_of_mind_time=0.5, change_of_mind_goal="cup")
     dut = user_system(config)

@@ -20,10 +20,12 @@ from drake_sa.humans.joystick_user import (
     NO_MODE,
     UserStepState,
     change_of_mind_goal,
+    choosing,
     decide_deflection,
     ou_initial,
     reaction_steps,
     scripted_deflection,
+    user_time,
 )
 from drake_sa.humans.user_config import UserConfig
 
@@ -71,7 +73,9 @@ class JoystickUserModel(LeafSystem):
     * ``noisy``: :func:`drake_sa.humans.joystick_user.decide_deflection` every ``period`` (a periodic
       discrete update from t = 0), on the pose seen ``reaction_time`` earlier. Before the first
       update ``deflection`` is zero. The history is filled with the initial pose by an
-      initialization event (the arm was still before the trial), so the user acts from t = 0.
+      initialization event (the arm was still before the trial), so the user acts from t = 0,
+      or from ``user.decision_time`` when it first chooses its goal (zero deflection until
+      then, for the scripted user too).
       All that evolves (pose history, pause and mode-switch timers, mode, goal, step count, the
       heading error) is discrete state, and each decision's randomness comes from the stream
       ``joystick_user/<step>`` of ``seed``: contexts are independent, a simulation replays
@@ -187,6 +191,9 @@ class JoystickUserModel(LeafSystem):
         return self._p_WT[mine], self._R_WT[mine]
 
     def _calc_scripted(self, context: Context, output: BasicVector) -> None:
+        if choosing(context.get_time(), self._user.decision_time):
+            output.SetZero()
+            return
         X_WE = self._X_WE_input.Eval(context)
         p, R = X_WE.translation(), X_WE.rotation().matrix()
         p_WT, R_WT = self._goal_targets(self._goal_at(context.get_time()))
@@ -210,6 +217,8 @@ class JoystickUserModel(LeafSystem):
             seen = history[:_POSE_SIZE]
             state.set_value(self._history, np.concatenate([history[_POSE_SIZE:], pose_now]))
         p, R = _unpack(seen)
+        if choosing(t, self._user.decision_time):
+            return  # no input yet, and no decision: its streams start with its first push
 
         goal = self._goal_at(t)
         p_WT, R_WT = self._goal_targets(goal)
@@ -226,9 +235,10 @@ class JoystickUserModel(LeafSystem):
             heading_noise = float(random_stream(self._seed, f"joystick_user/heading/{int(step)}"
                                                 ).standard_normal())
         aim = approach_aim(p, R, p_WT[i], R_WT[i], self._user.approach_standoff)
-        deflection, after = decide_deflection(before, p, R, aim, R_WT[i], t, self._period,
-                                              self._user, rng, self._scaling, self._params,
-                                              heading_noise)
+        deflection, after = decide_deflection(before, p, R, aim, R_WT[i],
+                                              user_time(t, self._user.decision_time),
+                                              self._period, self._user, rng, self._scaling,
+                                              self._params, heading_noise)
         state.set_value(self._deflection, deflection)
         state.set_value(self._goal, [float(goal)])
         state.set_value(self._mode, [float(after.mode)])

@@ -106,7 +106,9 @@ class SimulatedEyes(LeafSystem):
             period: the tracker's period [s] (Pupil Core's world camera: 30 Hz).
             robot_bodies: BodyIndex values of arm bodies whose origins are the ROBOT points.
             shoulder_W: the end of the fallback robot points' segment (see above).
-            planned_first_input_time: the user's planned first input [s], if known in advance.
+            planned_first_input_time: the user's planned first input [s], if known in advance
+                (a simulated user that first chooses its goal: its eyes look the objects over
+                until the glance before it, :mod:`drake_sa.humans.eyes`, "Choosing the goal").
             arrival_distance: the hand has arrived within this distance of one of the goal's
                 targets [m] ...
             grasp_targets: per object, its grasp targets (p_WT (T, 3), R_WT (T, 3, 3)) the hand
@@ -140,7 +142,8 @@ class SimulatedEyes(LeafSystem):
         self._body_poses = self.DeclareAbstractInputPort(
             "body_poses", AbstractValue.Make([RigidTransform()]))
 
-        x0 = initial_gaze_state(self._seed, params, num_objects, int(goal)).to_vector()
+        x0 = initial_gaze_state(self._seed, params, num_objects, int(goal),
+                                first_input_time=planned_first_input_time).to_vector()
         assert x0.size == STATE_SIZE
         self._gaze = self.DeclareDiscreteState(x0)
         # [first-input time, the hand at the last update: position (3), rotation (9, row-major),
