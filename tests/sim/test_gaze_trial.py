@@ -6,6 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
+from drake_sa.humans.eye_params import GazeLabel
 from drake_sa.sim.scenario import load_scenario
 from drake_sa.sim.trial import run_trial
 
@@ -78,3 +79,38 @@ def test_a_user_who_wants_the_jar_while_the_eyes_look_elsewhere(override):
     assert m["success"] == override
     # The user overrode for part of the trial, and only where the override is on.
     assert (0.0 < m["overridden_fraction"] < 1.0) if override else m["overridden_fraction"] == 0.0
+
+
+def test_a_user_that_chooses_first_looks_before_it_pushes():
+    """With a decision time of 1 s the arm stays put and the user gives no input for 1 s; the
+    eyes look the objects over, then glance at the goal in the 0.5 s before the first input
+    (planned one control period after the choice, when the joystick passes it on); the input
+    then moves the hand."""
+    scenario = load_scenario()
+    scenario.gaze.localization = "projected"
+    scenario.user.decision_time = 1.0
+    scenario.duration = 2.0
+    scenario.seed = 1  # a trial whose eyes do fixate the goal (not one of the tenth without)
+
+    def logged(trial, context, goal, arrival):
+        def log(name):
+            found = trial.logs[name].FindLog(context)
+            return found.sample_times(), found.data().T
+        return {name: log(name) for name in ("user", "ee_pose", "gaze_label")}
+
+    logs = run_trial(scenario, "shared_gaze", inspect=logged).inspected
+    t, user = logs["user"]
+    pushing = np.flatnonzero(np.any(user != 0.0, axis=1))
+    assert pushing.size and 1.0 < t[pushing[0]] < 1.0 + 0.025 + 0.3  # a mode switch may follow
+    t_ee, ee = logs["ee_pose"]
+    still = t_ee < t[pushing[0]]
+    # Held by the servo: it settles by under a millimetre under gravity, and nothing pushes it.
+    assert np.abs(ee[still, :3] - ee[0, :3]).max() < 0.002
+    assert np.ptp(ee[:, :3], axis=0).max() > 0.01  # and then it moves
+    t_gaze, labels = logs["gaze_label"]
+    labels = labels[:, 0].astype(int)
+    choice = labels[t_gaze < 0.45]
+    on_objects = np.isin(choice, [GazeLabel.GOAL, GazeLabel.OTHER_OBJECT])
+    assert on_objects.mean() > 0.5  # the choice looks at the objects ...
+    glance = labels[(t_gaze > 0.55) & (t_gaze < 1.0)]
+    assert np.mean((glance == GazeLabel.GOAL) | (glance == GazeLabel.BLINK)) > 0.9  # ... the goal

@@ -17,8 +17,9 @@ class AssistanceGate(LeafSystem):
 
     Shared autonomy assists toward every goal at once, so with no input at all it still moves the
     hand (toward the objects, by the belief's prior). A simulated user starts with their reaction
-    time, but a person at the Meshcat page may not have opened it yet; this gate keeps the arm
-    still until their first deflection, then stays open for the rest of the trial.
+    time, but a person at the Meshcat page may not have opened it yet, and a simulated user with
+    a decision time looks the objects over first; this gate keeps the arm still until their
+    first deflection, then stays open for the rest of the trial.
 
     .. pydrake_system::
 
