@@ -113,3 +113,9 @@ user:
   # order of a second, a few reaction times, is our choice too.
   heading_sigma: 0.3    # rad
   heading_tau: 1.0      # s
+  # HARMONIC's participants chose their morsel each trial; the user looks the objects over
+  # before its first input (its eyes: drake_sa/humans/eyes.py, "Choosing the goal"), and the
+  # arm waits. Simple value-based choices between snacks take of the order of 2 s, less when
+  # the choice is easy (Krajbich et al. 2010); HARMONIC's morsels are alike and chosen trial
+  # after trial, so 1.5 s is our choice, set before measuring anything with it.
+  decision_time: 1.5    # s
