@@ -29,6 +29,13 @@ The simulation uses that ρ over the world image. Without a view (replay on GAIP
 ρ is the attention model's fitted one, under which even a sample at an object's centre is a
 quarter elsewhere and a fixation moves its odds by at most 1.45.
 
+Before the user's first input the goal is not yet chosen. People choosing among objects in view
+look them over, and the item they look at last is the one they take (Krajbich et al. 2010), so
+until the first input the filter lets the goal switch at ``choice_hazard_rate``, once per mean
+fixation (1/T_fix): what the eyes looked at earlier in the choice fades within a fixation or
+two, and what they look at when the user starts counts. After it, the hazard is ``hazard_rate``.
+A caller that does not know when the user started (replay) never passes ``choosing``.
+
 Defaults: HARMONIC (Aronson et al., IROS 2021, real gaze in shared manipulation): 16% of
 fixations on the goal; ours: 12% on the other objects of a 4-object table (4% each, as the
 simulated eyes), the other 72% elsewhere, so λ_goal = 0.16/0.72 and λ_other = 0.04/0.72: a
@@ -50,20 +57,25 @@ from drake_sa.gaze.filters import hmm_step
 
 #: HARMONIC's share of fixations on the goal, and ours on each of 3 other objects and elsewhere.
 _GOAL_SHARE, _OTHER_SHARE, _ELSEWHERE_SHARE = 0.16, 0.04, 0.72
+#: The mean fixation duration T_fix [s]: natural-task fixations last 200–400 ms (Land & Hayhoe
+#: 2001).
+_FIXATION_S = 0.3
 
 
 @dataclasses.dataclass(frozen=True)
 class FixationBayesParams:
     """σ (the gaze's distance unit) and ρ for the responsibilities, the fixation rates relative
-    to elsewhere, the evidence weight per fixation, T_fix [s], the hazard [1/s] and the floor."""
+    to elsewhere, the evidence weight per fixation, T_fix [s], the hazard [1/s] (and the one
+    while the user chooses, module docstring) and the floor."""
 
     sigma: float
     elsewhere_ratio: float
     goal_rate: float = _GOAL_SHARE / _ELSEWHERE_SHARE
     other_rate: float = _OTHER_SHARE / _ELSEWHERE_SHARE
     weight: float = 1.0
-    fixation_s: float = 0.3
+    fixation_s: float = _FIXATION_S
     hazard_rate: float = 0.25
+    choice_hazard_rate: float = 1.0 / _FIXATION_S
     floor: float = 0.01
     max_vote_s: float = 0.1
 
@@ -73,7 +85,7 @@ class FixationBayesParams:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"{name} must be positive, got {value}")
-        for name in ("weight", "hazard_rate", "floor"):
+        for name in ("weight", "hazard_rate", "choice_hazard_rate", "floor"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"{name} must be >= 0, got {value}")
@@ -125,10 +137,13 @@ class FixationBayesFilter:
         return votes(distance, self.params.sigma, self.params.elsewhere_ratio)
 
     def step(self, belief: np.ndarray, responsibility: np.ndarray | None,
-             dt: np.ndarray | float, usable: np.ndarray | bool = True) -> np.ndarray:
-        """The hazard over dt, then the sample's evidence (None: a sample without evidence)."""
+             dt: np.ndarray | float, usable: np.ndarray | bool = True,
+             choosing: bool = False) -> np.ndarray:
+        """The hazard over dt (while the user is ``choosing``, the choice's), then the sample's
+        evidence (None: a sample without evidence)."""
         p = self.params
-        keep = np.exp(-p.hazard_rate * np.asarray(dt, dtype=float))[..., None]
+        hazard = p.choice_hazard_rate if choosing else p.hazard_rate
+        keep = np.exp(-hazard * np.asarray(dt, dtype=float))[..., None]
         num_goals = np.shape(belief)[-1]
         evidence = (0.0 if responsibility is None
                     else fixation_evidence(responsibility, dt, p, usable))

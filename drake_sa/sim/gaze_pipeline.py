@@ -206,6 +206,7 @@ def add_gaze_pipeline(builder: DiagramBuilder, scenario: Scenario, station: Stat
     for port in ("object_centres", "object_visible"):
         builder.Connect(localizer.GetOutputPort(port), likelihood.GetInputPort(port))
     builder.Connect(gripper.GetOutputPort("robot_weight"), likelihood.GetInputPort("robot_weight"))
+    builder.Connect(user_twist, likelihood.GetInputPort("V_WE_user"))  # when the user starts
 
     recorder = None
     if video_path is not None and gaze.video and source.image is not None:

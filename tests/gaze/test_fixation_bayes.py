@@ -92,6 +92,32 @@ def test_without_evidence_the_hazard_relaxes_and_the_floor_holds():
         FixationBayesParams(sigma=1.0, elsewhere_ratio=3.0, goal_rate=0.0)
 
 
+def test_while_the_user_chooses_what_the_eyes_saw_fades_within_a_fixation_or_two():
+    f = _filter(hazard_rate=0.0, floor=0.0)
+    assert f.params.choice_hazard_rate == pytest.approx(1.0 / 0.3)  # once per mean fixation
+    sure = np.array([0.97, 0.01, 0.01, 0.01])
+    # 0.6 s without evidence: choosing, the deviation from uniform shrinks by e^(−0.6/0.3) =
+    # 0.135; after the first input (hazard 0 here) it stays.
+    b = sure.copy()
+    for _ in range(18):
+        b = f.step(b, None, 1.0 / 30.0, choosing=True)
+    np.testing.assert_allclose(b - 0.25, (sure - 0.25) * np.exp(-2.0), atol=1e-12)
+    b = sure.copy()
+    for _ in range(18):
+        b = f.step(b, None, 1.0 / 30.0)
+    np.testing.assert_allclose(b, sure, atol=1e-12)
+    # So a look at object 2 after 1 s on object 0 leads when the user starts, as the look
+    # people choose by; with the goal held fixed, object 0's 1 s still wins.
+    for choosing in (True, False):
+        b = f.initial_state(4)
+        for target, seconds in ((0, 1.0), (2, 0.5)):
+            distance = np.full(4, 50.0)
+            distance[target] = 0.0
+            for _ in range(round(seconds * 30)):
+                b = f.step(b, f.responsibilities(distance), 1.0 / 30.0, choosing=choosing)
+        assert np.argmax(b) == (2 if choosing else 0)
+
+
 K = np.array([[829.0, 0.0, 640.0], [0.0, 800.0, 360.0], [0.0, 0.0, 1.0]])
 CENTRES = np.array([[300.0, 300.0], [500.0, 320.0], [700.0, 280.0], [520.0, 500.0]])
 
@@ -130,6 +156,38 @@ def test_the_live_system_steps_the_same_filter_and_ignores_the_robot():
     np.testing.assert_allclose(dut.GetOutputPort("gaze_belief").Eval(context), relaxed,
                                atol=1e-12)
 
+
+
+def test_the_live_system_reads_the_choice_until_the_users_first_input():
+    period = 1.0 / 30.0
+    dut = FixationGoalLikelihood(len(CENTRES), K, None, DEFAULT_MIN_CONFIDENCE,
+                                 "fixation_bayes", {"hazard_rate": 0.0}, period=period)
+    f = dut.goal_filter
+    context = dut.CreateDefaultContext()
+    dut.GetInputPort("object_centres").FixValue(context, CENTRES.ravel())
+    dut.GetInputPort("object_visible").FixValue(context, np.ones(4))
+    user = dut.GetInputPort("V_WE_user")
+    want = f.initial_state(4)
+    r = f.responsibilities(np.hypot(*(CENTRES - CENTRES[1]).T))
+    # No input, then a NaN (not an input), then a push, then nothing again (latched).
+    for k, (V, choosing) in enumerate([(np.zeros(6), True)] * 10 + [(np.full(6, np.nan), True)]
+                                      + [(np.eye(6)[3] * 0.1, False)] + [(np.zeros(6), False)] * 5):
+        user.FixValue(context, V)
+        dut.GetInputPort("gaze_point").FixValue(context, [*CENTRES[1], 0.9, k * period])
+        context.SetDiscreteState(dut.EvalUniquePeriodicDiscreteUpdate(context))
+        want = f.step(want, r, period, choosing=choosing)
+        np.testing.assert_allclose(dut.GetOutputPort("gaze_belief").Eval(context), want,
+                                   rtol=0.0, atol=1e-12)
+    # Unconnected: never choosing (replay and a caller without a user).
+    plain = FixationGoalLikelihood(len(CENTRES), K, None, DEFAULT_MIN_CONFIDENCE,
+                                   "fixation_bayes", {"hazard_rate": 0.0}, period=period)
+    c = plain.CreateDefaultContext()
+    plain.GetInputPort("object_centres").FixValue(c, CENTRES.ravel())
+    plain.GetInputPort("object_visible").FixValue(c, np.ones(4))
+    plain.GetInputPort("gaze_point").FixValue(c, [*CENTRES[1], 0.9, 0.0])
+    c.SetDiscreteState(plain.EvalUniquePeriodicDiscreteUpdate(c))
+    np.testing.assert_allclose(plain.GetOutputPort("gaze_belief").Eval(c),
+                               f.step(f.initial_state(4), r, period), atol=1e-12)
 
 
 def test_elsewhere_uniform_over_the_view_leaves_a_fixation_nearly_its_full_odds():

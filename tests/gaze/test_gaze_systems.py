@@ -417,7 +417,7 @@ def likelihood_outputs(dut, context):
 def test_likelihood_ports_and_uniform_start():
     dut, context = make_likelihood()
     assert [dut.get_input_port(i).get_name() for i in range(dut.num_input_ports())] == [
-        "gaze_point", "object_centres", "object_visible", "robot_weight"]
+        "gaze_point", "object_centres", "object_visible", "robot_weight", "V_WE_user"]
     assert [dut.get_output_port(i).get_name() for i in range(dut.num_output_ports())] == [
         "frame_distribution", "log_gaze_belief", "gaze_belief", "rejected_frames"]
     out = likelihood_outputs(dut, context)

@@ -31,6 +31,7 @@ from drake_sa.gaze.fixation_bayes import (
     uniform_elsewhere_ratio,
 )
 from drake_sa.gaze.likelihood import DEFAULT_SIGMA_DEG, gaze_log_likelihood, sigma_pixels
+from drake_sa.humans.systems.assistance_gate import engaged
 
 FILTERS = {FilterKind.KALMAN: KalmanGoalFilter, FilterKind.HMM: HmmGoalFilter,
            FilterKind.LAST_FRAME: LastFrameFilter}
@@ -50,6 +51,7 @@ class FixationGoalLikelihood(LeafSystem):
         - object_centres
         - object_visible
         - robot_weight (optional)
+        - V_WE_user (optional)
         output_ports:
         - frame_distribution
         - log_gaze_belief
@@ -68,7 +70,10 @@ class FixationGoalLikelihood(LeafSystem):
     Inputs: ``gaze_point`` (4) = [x_px, y_px, confidence, t] (NaN pixels = no gaze; t is not
     used), ``object_centres`` (2G) = [x0, y0, x1, y1, ...] px, ``object_visible`` (G, > 0.5 =
     visible; NaN = not), ``robot_weight`` (1, optional, the probability that the fixation is on
-    the robot, which tempers the frame toward uniform; clipped to [0, 1], NaN or unconnected = 0).
+    the robot, which tempers the frame toward uniform; clipped to [0, 1], NaN or unconnected = 0),
+    ``V_WE_user`` (6, optional, the user's joystick twist: until its first finite, non-zero
+    sample, latched in state, the user is still choosing its goal, which fixation_bayes reads
+    with its choice hazard; unconnected: never choosing).
 
     Outputs, all finite: ``frame_distribution`` (G) is the last frame's p(g | I_t) (uniform
     when it gave no evidence); ``gaze_belief`` (G) the filter's p(g | η0→t) and
@@ -150,6 +155,7 @@ class FixationGoalLikelihood(LeafSystem):
         self._centres = self.DeclareVectorInputPort("object_centres", 2 * G)
         self._visible = self.DeclareVectorInputPort("object_visible", G)
         self._robot = self.DeclareVectorInputPort("robot_weight", 1)
+        self._user = self.DeclareVectorInputPort("V_WE_user", 6)
 
         initial = self._filter.initial_state(G)
         if self._kalman:
@@ -161,6 +167,7 @@ class FixationGoalLikelihood(LeafSystem):
         self._state = self.DeclareDiscreteState(x0)
         self._frame = self.DeclareDiscreteState(np.full(G, 1.0 / G))
         self._rejected = self.DeclareDiscreteState(np.zeros(1))
+        self._engaged = self.DeclareDiscreteState(np.zeros(1))  # the user has given an input
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
 
         self.DeclareStateOutputPort("frame_distribution", self._frame)
@@ -250,7 +257,9 @@ class FixationGoalLikelihood(LeafSystem):
                 observation = None
         elif self._fixation_bayes:
             r = self._fixation_responsibilities(*self._inputs(context))
-            state.set_value(self._state, self._filter.step(x, r, self._period))
+            state.set_value(self._state, self._filter.step(x, r, self._period,
+                                                           choosing=self._choosing(context,
+                                                                                   state)))
             if r is None:
                 observation = None
         else:
@@ -263,6 +272,16 @@ class FixationGoalLikelihood(LeafSystem):
                             + 1.0)
         else:
             state.set_value(self._frame, np.exp(observation))
+
+    def _choosing(self, context: Context, state: DiscreteValues) -> bool:
+        """Whether the user is still choosing its goal (no input yet); latches the first input
+        in ``state``."""
+        if not self._user.HasValue(context):
+            return False
+        now = engaged(context.get_discrete_state(self._engaged).value()[0] > 0.5,
+                      self._user.Eval(context))
+        state.set_value(self._engaged, [float(now)])
+        return not now
 
     def _belief(self, context: Context) -> np.ndarray:
         x = context.get_discrete_state(self._state).value()
