@@ -117,5 +117,7 @@ user:
   # before its first input (its eyes: drake_sa/humans/eyes.py, "Choosing the goal"), and the
   # arm waits. Simple value-based choices between snacks take of the order of 2 s, less when
   # the choice is easy (Krajbich et al. 2010); HARMONIC's morsels are alike and chosen trial
-  # after trial, so 1.5 s is our choice, set before measuring anything with it.
+  # after trial, so 1.5 s is our choice, set before measuring anything with it. The figures
+  # quoted above were measured without it; with it the median is 0.55 (drake-sa calibrate,
+  # seed 0): no belief settles before the first input.
   decision_time: 1.5    # s
