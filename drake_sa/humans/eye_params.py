@@ -44,7 +44,9 @@ class GazeUserParams:
     JACO-like arm. "ours" = our choice, where no number was given.
     """
 
-    # --- where fixations go (shares of all fixations, sum 1) ---
+    # --- where fixations go (shares of all fixations, sum 1; with a user that chooses its
+    # goal first, the goal's share is still of all fixations, the choice's included, and the
+    # other targets keep their ratios among the fixations after the choice) ---
     #: HARMONIC: 16% of fixations were on the goal object.
     goal_fixation_share: float = 0.16
     #: HARMONIC: most fixations were on the robot's end effector; 0.55 is ours ("most of the rest").

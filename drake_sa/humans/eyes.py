@@ -31,11 +31,11 @@ choice is the first sign of which one it is: people look at the item they then c
 last moments before they report it (the gaze cascade, Shimojo et al. 2003; the last-fixation
 bias, Krajbich et al. 2010). Accumulator models of choice produce that late bias even when
 attention during the choice is random (Mullett & Stewart 2016), so the scan itself carries no
-preference here. A fixation is
-one of the choice when the planned first input is known and the glance is still to land after
-its saccade (:func:`choosing`); the choice's fixations count toward the trial's goal share like
-any others, each as its goal probability. Without a planned first input (a user that pushes at
-once, or a person) there is no choice phase.
+preference here. A fixation is one of the choice when the planned first input is known and the
+glance is still to land after its saccade (:func:`choosing`); the choice's fixations count
+toward the trial's goal share like any others, each as its goal probability, and the free
+fixations after the choice make up for them. Without a planned first input (a user that pushes
+at once, or a person) there is no choice phase.
 
 A "no goal fixation" trial (probability ``no_goal_fixation_trial_rate``) never fixates the goal:
 its goal share is spread over the other targets in proportion to their shares, and neither the
