@@ -32,8 +32,7 @@ class UserConfig:
     ``scripted`` uses only ``goal``, the gains, the change of mind and the decision time; the
     other fields describe the ``noisy`` user (see :mod:`drake_sa.humans.joystick_user`). Where a
     default is our choice rather than a published number, its comment says so. Their ranges are
-    in
-    :data:`drake_sa.sim.scenario.RANGES`.
+    in :data:`drake_sa.sim.scenario.RANGES`.
     """
 
     #: "scripted": drives straight to its goal's nearest grasp (the reference's scripted user);
@@ -92,6 +91,12 @@ class UserConfig:
     #: goal"); its own clock (pauses, mode switches, clearing) starts then. 0 = it pushes from
     #: the start (the default). Calibrated values: diagrams/harmonic.yaml.
     decision_time: float = 0.0
+
+    @property
+    def chooses_first(self) -> bool:
+        """A simulated user that chooses its goal before its first input (a person's choice is
+        their own: nothing is planned for them)."""
+        return self.kind != UserKind.MESHCAT and self.decision_time > 0.0
 
     @property
     def has_heading_error(self) -> bool:

@@ -121,7 +121,7 @@ def build_diagram(scenario: Scenario, condition: str = "teleop",
         # Still until the first input of a person, or of a simulated user that chooses its
         # goal first: nobody asked the arm to move while they look the objects over. (A user
         # that pushes at once is not gated, which keeps its trials as they were.)
-        if person.is_a_person or scenario.user.decision_time > 0.0:
+        if person.is_a_person or scenario.user.chooses_first:
             gate = builder.AddNamedSystem("assistance_gate", AssistanceGate(period))
             builder.Connect(user_twist, gate.GetInputPort("V_WE_user"))
             builder.Connect(command, gate.GetInputPort("V_WE_command"))

@@ -29,7 +29,6 @@ from drake_sa.gaze.systems.gaze_camera import GazeCamera
 from drake_sa.gaze.systems.gripper_gaze_weight import GripperGazeWeight
 from drake_sa.humans.eye_params import params_with
 from drake_sa.humans.systems.simulated_eyes import SimulatedEyes
-from drake_sa.humans.user_config import UserKind
 from drake_sa.robot.protection_zone import table_top
 from drake_sa.sim.scenario import Scenario
 from drake_sa.sim.station import Station
@@ -84,9 +83,8 @@ def planned_first_input(scenario: Scenario) -> float | None:
     decision time and the joystick's one period to pass it on; None for a user that pushes at
     once (its first input is then observed) and for a person."""
     user = scenario.user
-    if user.kind == UserKind.MESHCAT or user.decision_time <= 0.0:
-        return None
-    return user.decision_time + scenario.controller.control_period
+    return (user.decision_time + scenario.controller.control_period if user.chooses_first
+            else None)
 
 
 def _simulated_source(builder: DiagramBuilder, scenario: Scenario, station: Station,
